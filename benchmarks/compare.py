@@ -75,7 +75,7 @@ velocity through the water for its model terms), `+governor` (`usv_companion/spe
 u_d scaled down while the yaw moment saturates), `+sat-aware` (`control_law(saturation_aware=
 True)`: u_dot from the applied surge force), `l4=20` (the paper's along-track gain instead of
 the Otter scenarios' 5). ILOS kappa = 0.5 and ALOS gamma = kappa / Delta(0)^2 (the same
-linearised poles) unless a scenario says otherwise; see `usv_companion/guidance_baselines.py`.
+linearised poles) unless a scenario says otherwise; see `usv_companion/guidance/baselines.py`.
 """
 
 

@@ -46,7 +46,7 @@ from usv_companion.controller import VesselState
 from usv_companion.current_observer import CurrentObserver
 from usv_companion.errors import MissionError, UsvError
 from usv_companion.guidance import GUIDANCE_LAWS, ImprovedLOS, LookAhead, make_guidance
-from usv_companion.guidance_baselines import BASELINE_LAWS, make_baseline
+from usv_companion.guidance.baselines import BASELINE_LAWS, make_baseline
 from usv_companion.mission.loader import load_mission
 from usv_companion.mission.model import Mission
 from usv_companion.speed_governor import SpeedGovernor

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from usv_companion import allocation
+from usv_companion.flows import current_ned, parse_speed_dir  # noqa: F401 (sitl.cli uses env.*)
 from usv_companion.vessel import VesselModel
 
 RHO_AIR = 1.226  # air density (kg/m^3)
@@ -59,33 +60,6 @@ WAVE_FORCE_SCALE = 0.02  # first-order force per (rho g Hs L B), a small-craft m
 SALT_WIND = 101
 SALT_WAVES = 202
 SALT_NOISE = 303
-
-
-def parse_speed_dir(text: str, what: str) -> tuple[float, float, list[float]]:
-    """``SPEED@DIR_DEG[,EXTRA...]`` -> (speed, direction in rad, extras); ValueError names ``what``.
-
-    Examples: ``0.5@90``, ``8@45,3``.
-    """
-    head, *extra_txt = text.split(",")
-    if "@" not in head:
-        raise ValueError(f"--{what}: expected SPEED@DIR_DEG, got {text!r}")
-    speed_txt, dir_txt = head.split("@", 1)
-    try:
-        speed = float(speed_txt)
-        direction = math.radians(float(dir_txt))
-        extra = [float(x) for x in extra_txt]
-    except ValueError:
-        raise ValueError(f"--{what}: not a number in {text!r}") from None
-    if not (math.isfinite(speed) and speed >= 0 and math.isfinite(direction)):
-        raise ValueError(f"--{what}: speed must be >= 0 and both finite, got {text!r}")
-    if not all(math.isfinite(x) and x >= 0 for x in extra):
-        raise ValueError(f"--{what}: extra values must be finite and >= 0, got {text!r}")
-    return speed, direction, extra
-
-
-def current_ned(speed: float, towards_rad: float) -> tuple[float, float]:
-    """Current (V_n, V_e) flowing towards ``towards_rad`` (clockwise from north)."""
-    return speed * math.cos(towards_rad), speed * math.sin(towards_rad)
 
 
 @dataclass

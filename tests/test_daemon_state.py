@@ -6,7 +6,8 @@ from dataclasses import replace
 
 import pytest
 
-from usv_companion.daemon import Conditions, State, guided_heading_gain, next_state
+from usv_companion.daemon import Conditions, State, next_state
+from usv_companion.guidance.guided_rate import guided_heading_gain
 
 GO = Conditions(
     link_up=True, fresh=True, blocker=None, armed=True, mode_ok=True, mode="MANUAL", done=False

@@ -1,4 +1,4 @@
-"""ILOS and ALOS (usv_companion.guidance_baselines) through the corrected backstepping law, the
+"""ILOS and ALOS (usv_companion.guidance.baselines) through the corrected backstepping law, the
 current-aware law (usv_companion.current_observer) and the speed governor.
 
 The strongest check is the ERRATA self-check, run for every law: with the law inside every RK4
@@ -21,7 +21,7 @@ from tests.core_support import paper_case
 from tests.test_control_selfcheck import check_error_dynamics
 from usv_companion.backstepping import BacksteppingGains
 from usv_companion.batch import BatchConfig, InitialStates, simulate_batch
-from usv_companion.controller import Controller, VesselState, control_law
+from usv_companion.controller import Controller, LawSetup, Reference, VesselState, control_law
 from usv_companion.current_observer import CurrentObserver
 from usv_companion.errors import UsvError
 from usv_companion.guidance import (
@@ -31,7 +31,7 @@ from usv_companion.guidance import (
     initial_guidance_state,
     make_guidance,
 )
-from usv_companion.guidance_baselines import (
+from usv_companion.guidance.baselines import (
     BASELINE_LAWS,
     AdaptiveLOS,
     IntegralLOS,
@@ -87,21 +87,9 @@ def continuous_run(
 
     def out_at(aug: tuple[float, ...]) -> Any:
         u, v = plant.ground_velocity_body(aug[:6])
-        return control_law(
-            vessel,
-            gains,
-            law,
-            aug[0],
-            aug[1],
-            aug[2],
-            u,
-            v,
-            aug[5],
-            LINE.eval(aug[6]),
-            2.0,
-            z=tuple(aug[7:]),
-            current=law_current,
-        )
+        state = VesselState(aug[0], aug[1], aug[2], u, v, aug[5])
+        ref = Reference(2.0, current=law_current, z=tuple(aug[7:]))
+        return control_law(LawSetup(vessel, gains, law), state, LINE.eval(aug[6]), ref)
 
     def f(t: float, aug: tuple[float, ...]) -> tuple[float, ...]:
         o = out_at(aug)

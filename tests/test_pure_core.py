@@ -3,7 +3,9 @@ so that nothing another test imported hides a dependency)."""
 
 from __future__ import annotations
 
+import ast
 import json
+import pathlib
 import subprocess
 import sys
 
@@ -14,7 +16,14 @@ PURE = (
     "usv_companion.paths",
     "usv_companion.frenet",
     "usv_companion.guidance",
-    "usv_companion.guidance_baselines",
+    "usv_companion.guidance.los",
+    "usv_companion.guidance.baselines",
+    "usv_companion.guidance.guided_rate",
+    "usv_companion.records",
+    "usv_companion.dynamics",
+    "usv_companion.columns",
+    "usv_companion.flows",
+    "usv_companion.predict",
     "usv_companion.backstepping",
     "usv_companion.controller",
     "usv_companion.current_observer",
@@ -28,6 +37,7 @@ PURE = (
     "sitl.plant",
 )
 FORBIDDEN = ("asyncio", "socket", "pymavlink", "yaml")
+ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.parametrize("module", PURE)
@@ -40,3 +50,47 @@ def test_pure_module_imports_no_io(module: str) -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
     )
     assert json.loads(out.stdout) == []
+
+
+def _imported_modules(path: pathlib.Path) -> set[str]:
+    """Absolute module names a source file imports (relative imports resolved)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    if path.name != "__init__.py":
+        package = package.rpartition(".")[0]
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            names.add(base)
+    return names
+
+
+def test_flight_code_never_imports_the_simulator() -> None:
+    """A boat runs usv_companion/: nothing in it may import the SITL (it starts usv-sitl as a
+    program in the demo, never as a module)."""
+    offenders = {
+        str(path.relative_to(ROOT)): sorted(
+            m for m in _imported_modules(path) if m == "sitl" or m.startswith("sitl.")
+        )
+        for path in sorted((ROOT / "usv_companion").rglob("*.py"))
+    }
+    assert {k: v for k, v in offenders.items() if v} == {}
+
+
+def test_guidance_modules_import_no_circle() -> None:
+    """los <- baselines <- guided_rate, package: the modules import downwards only."""
+    pkg = ROOT / "usv_companion" / "guidance"
+    los = _imported_modules(pkg / "los.py")
+    baselines = _imported_modules(pkg / "baselines.py")
+    assert not any(m.startswith("usv_companion.guidance") for m in los)
+    assert {m for m in baselines if m.startswith("usv_companion.guidance")} == {
+        "usv_companion.guidance.los"
+    }
+    assert not any(m == "usv_companion.guidance" for m in _imported_modules(pkg / "guided_rate.py"))

@@ -1,7 +1,7 @@
 """Batch closed loop: many boats integrated at once, vectorised over runs (numpy arrays).
 
 The equations are not copied: the law is :func:`usv_companion.controller.control_law` evaluated
-with :class:`usv_companion.ops.ArrayOps`, the hull is :class:`sitl.plant.Plant` (whose
+with :class:`usv_companion.ops.ArrayOps`, the hull is :class:`usv_companion.dynamics.Plant` (whose
 derivatives and RK4 step take tuples of arrays), and the path is evaluated on arrays of s. So a
 batch of N boats computes, element by element, what :func:`usv_companion.simulate.simulate`
 computes for each boat alone (``tests/test_batch.py`` checks agreement to 1e-9).
@@ -19,7 +19,7 @@ Options beyond the single-boat path, for the evaluation (``benchmarks/compare.py
 * ``sensor``: what the controller sees instead of the truth, (t, x, y, psi, u, v, r) ->
   the same tuple (noise). Metrics are always computed from the true state.
 * ``observer``: a :class:`usv_companion.current_observer.CurrentObserver` whose estimate is
-  handed to the law (``control_law(..., current=...)``); its state is integrated like s.
+  handed to the law (``Reference.current`` of the law); its state is integrated like s.
 * ``governor``: a :class:`usv_companion.speed_governor.SpeedGovernor` that scales u_d down
   while the yaw moment saturates (zoh mode only).
 
@@ -37,11 +37,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from sitl.plant import Disturbance, Plant, rk4_step
-
 from .backstepping import BacksteppingGains
-from .controller import LawOutput, VesselState, control_law
+from .controller import LawOutput, LawSetup, Reference, VesselState, control_law
 from .current_observer import CurrentObserver
+from .dynamics import Disturbance, Plant, rk4_step
 from .frenet import serret_frenet_errors
 from .guidance import LookAhead, initial_guidance_state
 from .mission.model import SpeedProfile
@@ -277,7 +276,7 @@ def simulate_batch(
     z0 = initial_guidance_state(guidance)
     z: tuple[Any, ...] = tuple(zi + 0.0 * s for zi in z0) if not scalar else z0
     n_z = len(z)
-    aware = cfg.saturation_aware
+    setup = LawSetup(vessel, gains, guidance, cfg.saturation_aware)
     u_g0, v_g0 = plant.ground_velocity_body(state)
     obs: tuple[Any, ...] = () if observer is None else observer.initial_state(u_g0, v_g0)
     n_o = len(obs)
@@ -301,20 +300,9 @@ def simulate_batch(
         u_d, u_d_dot, u_d_ddot = speed, 0.0, 0.0
         if governor is not None:
             u_d, u_d_dot, u_d_ddot = gov_g * speed, gov_rates[0] * speed, gov_rates[1] * speed
-        out = control_law(
-            vessel,
-            gains,
-            guidance,
-            *meas,
-            path.eval(s_now),
-            u_d,
-            u_d_dot,
-            u_d_ddot,
-            ops=ops,
-            z=z_now,
-            saturation_aware=aware,
-            current=None if observer is None else (o_now[2], o_now[3]),
-        )
+        current = None if observer is None else (o_now[2], o_now[3])
+        ref = Reference(u_d, u_d_dot, u_d_ddot, current, z_now)
+        out = control_law(setup, VesselState(*meas), path.eval(s_now), ref, ops)
         if observer is None:
             return out, ()
         o_dot = observer.rates(vessel, meas[2], meas[3], meas[4], meas[5], out.tau_u, o_now, ops)

@@ -17,13 +17,16 @@ The chain, in the order it is evaluated:
 The law is written against :mod:`usv_companion.ops`, so :func:`control_law` also runs on numpy
 arrays of boats (the batch simulator). :class:`Controller` keeps the path parameter s of one
 boat between steps.
+
+The law takes small immutable records (:mod:`usv_companion.records`): ``control_law(setup,
+state, geo, ref)`` with the fixed :class:`LawSetup`, the :class:`VesselState`, the path sample
+at s and the :class:`Reference` of this instant.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from .backstepping import U_MIN, BacksteppingGains, drift_angle, surge_law, yaw_law
@@ -39,61 +42,19 @@ from .guidance import (
 )
 from .ops import Ops, ScalarOps
 from .paths import Path, PathSample
+from .records import LawOutput, LawSetup, Reference, VesselState
 from .vessel import VesselModel
 
-
-@dataclass(frozen=True)
-class VesselState:
-    """Pose in local NED and body velocities: eta = (x, y, psi), nu = (u, v, r)."""
-
-    x: float  # north (m)
-    y: float  # east (m)
-    psi: float  # yaw, clockwise from north (rad)
-    u: float  # surge (m/s)
-    v: float  # sway (m/s)
-    r: float  # yaw rate (rad/s)
-
-    def as_tuple(self) -> tuple[float, float, float, float, float, float]:
-        return (self.x, self.y, self.psi, self.u, self.v, self.r)
-
-
-class LawOutput(NamedTuple):
-    """Everything one evaluation of the law produces (floats, or arrays in batch use).
-
-    A NamedTuple rather than a dataclass: it is built at every control step, and this is the
-    cheapest immutable record in CPython.
-    """
-
-    tau_u: Any  # applied surge force, after saturation (N)
-    tau_r: Any  # applied yaw moment, after saturation (N m)
-    tau_u_cmd: Any  # surge force the law asked for (N)
-    tau_r_cmd: Any  # yaw moment the law asked for (N m)
-    s_dot: Any  # path-parameter rate (m/s)
-    x_e: Any  # along-track error (m)
-    y_e: Any  # cross-track error (m)
-    phi_e: Any  # course error (rad)
-    phi_los: Any  # LOS angle (rad)
-    theta1: Any  # u - u_d (m/s)
-    theta2: Any  # phi_e - phi_los (rad)
-    theta3: Any  # Theta2_dot (rad/s)
-    beta: Any  # drift angle (rad)
-    U: Any  # speed (m/s)
-    r_dot_cmd: Any  # commanded yaw acceleration (rad/s^2)
-    z_dot: tuple[Any, ...] = ()  # rates of the guidance law's internal states (ILOS, ALOS)
-    phi_los_dot: Any = None  # rad/s, with a stateful law's integrator dynamics included
-
-    @property
-    def saturated_u(self) -> Any:
-        return self.tau_u != self.tau_u_cmd
-
-    @property
-    def saturated_r(self) -> Any:
-        return self.tau_r != self.tau_r_cmd
-
-    @property
-    def saturation_excess(self) -> tuple[Any, Any]:
-        """By how much each command was cut: (tau_u_cmd - tau_u, tau_r_cmd - tau_r)."""
-        return self.tau_u_cmd - self.tau_u, self.tau_r_cmd - self.tau_r
+__all__ = [
+    "ControlStep",
+    "Controller",
+    "LawOutput",
+    "LawSetup",
+    "Reference",
+    "VesselState",
+    "control_law",
+    "saturate",
+]
 
 
 def saturate(vessel: VesselModel, tau_u: Any, tau_r: Any, ops: Ops = ScalarOps) -> tuple[Any, Any]:
@@ -108,42 +69,41 @@ def saturate(vessel: VesselModel, tau_u: Any, tau_r: Any, ops: Ops = ScalarOps) 
 
 
 def control_law(
-    vessel: VesselModel,
-    gains: BacksteppingGains,
-    guidance: LookAhead,
-    x: Any,
-    y: Any,
-    psi: Any,
-    u: Any,
-    v: Any,
-    r: Any,
+    setup: LawSetup,
+    state: VesselState,
     geo: PathSample,
-    u_d: Any,
-    u_d_dot: Any = 0.0,
-    u_d_ddot: Any = 0.0,
+    ref: Reference,
     ops: Ops = ScalarOps,
-    z: tuple[Any, ...] = (),
-    saturation_aware: bool = False,
-    current: tuple[Any, Any] | None = None,
 ) -> LawOutput:
     """Evaluate the improved-LOS backstepping controller once (see the module docstring).
 
-    ``z`` is the internal state of a stateful guidance law (its initial state if empty); the
-    output's ``z_dot`` is its rate, which the caller integrates along with s.
+    Parameters
+    ----------
+    setup : hull, gains, guidance law and options.
+    state : pose and body velocities over ground.
+    geo : the path at the current s.
+    ref : u_d and its derivatives, the current estimate, the guidance law's state z (its
+        initial state if empty); the output's ``z_dot`` is its rate, which the caller
+        integrates along with s.
 
-    ``saturation_aware``: the law takes u_dot = u_d_dot - k1 Theta1 for granted, which is false
-    when tau_u saturates; beta_dot, beta_ddot, U_dot and s_ddot are then wrong, and on a boat
-    with real limits the yaw law can lock into a spin (benchmarks/results/compare.md). With
-    this option u_dot is the model's acceleration under the *applied* tau_u,
+    Notes
+    -----
+    ``setup.saturation_aware``: the law takes u_dot = u_d_dot - k1 Theta1 for granted, which is
+    false when tau_u saturates; beta_dot, beta_ddot, U_dot and s_ddot are then wrong, and on a
+    boat with real limits the yaw law can lock into a spin (benchmarks/results/compare.md).
+    With this option u_dot is the model's acceleration under the *applied* tau_u,
     u_dot = (m22 v r - d11 u + sat(tau_u)) / m11, and while saturated u_ddot = (m22 v_dot r -
     d11 u_dot) / m11 (tau_u held, r_dot term dropped). Unsaturated, both equal the nominal
     values, so the exact law and its self-check are unchanged.
 
-    ``current``: an estimate (V_n, V_e) of the ocean current (m/s, NED), e.g. from
+    ``ref.current``: an estimate (V_n, V_e) of the ocean current (m/s, NED), e.g. from
     :class:`usv_companion.current_observer.CurrentObserver`. The model terms then use the
     velocity through the water (u, v are still over ground); see that module. ``None``: the
     paper's law, which takes the ground velocity for the water-relative one.
     """
+    vessel, gains, guidance, saturation_aware = setup
+    x, y, psi, u, v, r = state
+    u_d, u_d_dot, u_d_ddot, current, z = ref
     # 2. surge law (9): u_dot = u_d_dot - k1 Theta1, so u_ddot = u_d_ddot - k1 Theta1_dot
     # current in body axes; the paper's law (None) takes the ground velocity as through the water
     u_c, v_c = (0.0, 0.0) if current is None else current_body(psi, current, ops)
@@ -164,33 +124,19 @@ def control_law(
     U = drift.U
     moving = U > U_MIN
     # 1. errors (3)
-    x_e, y_e, phi_e = serret_frenet_errors(x, y, psi, drift.beta, geo.x, geo.y, geo.phi, ops)
+    e = serret_frenet_errors(x, y, psi, drift.beta, geo, ops)
+    x_e, y_e, phi_e = e
     # 4. guidance (6), (12)
     los = los_terms(guidance, x_e, y_e, ops)
     zero = 0.0 * U
     s_dot = ops.where(moving, U * los.h, zero)
     # 5. rates (4)
-    x_e_dot, y_e_dot, phi_e_dot = error_rates(
-        x_e, y_e, phi_e, U, geo.K, s_dot, r, drift.beta_dot, ops
-    )
+    d = error_rates(e, U, geo.K, s_dot, r, drift.beta_dot, ops)
+    x_e_dot, y_e_dot, phi_e_dot = d
     phi_los_dot, h_dot, num1 = los_rates(guidance, los, y_e, x_e, x_e_dot, y_e_dot, ops)
     s_ddot = ops.where(moving, drift.U_dot * los.h + U * h_dot, zero)
     # 6. accelerations
-    x_e_ddot, y_e_ddot = error_accelerations(
-        x_e,
-        y_e,
-        phi_e,
-        x_e_dot,
-        y_e_dot,
-        phi_e_dot,
-        U,
-        drift.U_dot,
-        geo.K,
-        geo.dK,
-        s_dot,
-        s_ddot,
-        ops,
-    )
+    x_e_ddot, y_e_ddot = error_accelerations(e, d, U, drift.U_dot, geo, s_dot, s_ddot, ops)
     phi_los_ddot = los_acceleration(los, y_e, x_e_dot, y_e_dot, x_e_ddot, y_e_ddot, num1)
     phi_sf_ddot = geo.dK * s_dot * s_dot + geo.K * s_ddot
     phi_los = los.phi_los
@@ -282,6 +228,7 @@ class Controller:
         self.path = path
         self.guidance = guidance
         self.gains = gains
+        self.setup = LawSetup(vessel, gains, guidance)
         self.speed_at: Callable[[float], float] = u_d
         self.s: float | None = s0
         self.z: tuple[float, ...] = initial_guidance_state(guidance)
@@ -294,17 +241,8 @@ class Controller:
             if self.s is None:
                 self.s = self.path.project(state.x, state.y)
             s = self.s
-        geo = self.path.eval(s)
-        return control_law(
-            self.vessel,
-            self.gains,
-            self.guidance,
-            *state.as_tuple(),
-            geo,
-            self.speed_at(s),
-            z=self.z,
-            current=self.current,
-        )
+        ref = Reference(self.speed_at(s), current=self.current, z=self.z)
+        return control_law(self.setup, state, self.path.eval(s), ref)
 
     def step(self, state: VesselState, dt: float) -> ControlStep:
         """Evaluate the law, then advance s by s_dot dt (held over the period, as ZOH)."""

@@ -33,21 +33,8 @@ the vehicle is armed and in the output's mode with fresh telemetry and the start
 passed; to hand control back after taking over, the operator switches back to that mode.
 
 guided-rate: the vehicle's own speed and turn-rate loops (Rover's GUIDED,
-``set_desired_turn_rate_and_speed``) take u_d and a yaw-rate reference r_d. r_d is the virtual
-control of the backstepping design's first step, the yaw rate that makes the course error
-Theta2 = psi + beta - phi_sf - phi_los decay at rate k_g::
-
-    Theta2_dot = r + beta_dot - K s_dot - phi_los_dot = -k_g Theta2
-    =>  r_d = K s_dot + phi_los_dot - k_g Theta2           (beta_dot taken as 0)          (7)
-
-phi_los_dot is the control law's own, from eq. (4)-(6) in closed form (the error rates need only U,
-phi_e, K and s_dot). beta_dot is taken as 0: beta is measured from the ground velocity, so it
-holds the crab a steady current causes, and it changes slowly once on the path. The model's
-beta_dot is deliberately not used: in GUIDED the autopilot's loops, not the model's tau, set the
-dynamics, and its term -(m11/m22) (u/U)^2 r would feed the yaw rate back into its own
-reference. k_g is the slow root of s^2 + k3 s + k2 = 0, the dominant pole the full law (10)
-gives the course error (1.06 1/s for the paper's k2 = k3 = 20), unless
-``guided_heading_gain`` sets it; r_d is limited to ``guided_max_yaw_rate``.
+``set_desired_turn_rate_and_speed``) take u_d and the yaw-rate reference r_d of
+:mod:`usv_companion.guidance.guided_rate`, limited to ``guided_max_yaw_rate``.
 """
 
 from __future__ import annotations
@@ -68,18 +55,17 @@ from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from typing import Any
 
-from .backstepping import U_MIN
 from .clock import Clock, Histogram, MonotonicClock, Tick, Ticker
-from .controller import Controller, LawOutput, VesselState
+from .columns import DAEMON_COLUMNS, LOG_COLUMNS, OBSERVER_COLUMNS
+from .controller import Controller, VesselState
 from .current_observer import CurrentObserver
 from .errors import LinkError, UsvError
+from .guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
 from .mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
 from .mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
 from .mavlink.telemetry import Telemetry, VehicleState
 from .mission.model import Mission
-from .paths import PathSample
 from .predict import InputHistory, predict
-from .simulate import LOG_COLUMNS
 from .vessel import VesselModel
 
 log = logging.getLogger("usv_companion.daemon")
@@ -101,8 +87,7 @@ STREAMS: dict[str, int] = {
     "GLOBAL_POSITION_INT": mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
     "LOCAL_POSITION_NED": mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
 }
-CSV_COLUMNS: tuple[str, ...] = (*LOG_COLUMNS, "wall_time", "telemetry_age")
-OBSERVER_COLUMNS: tuple[str, ...] = ("current_n_hat", "current_e_hat")  # m/s, --current-observer
+CSV_COLUMNS: tuple[str, ...] = (*LOG_COLUMNS, *DAEMON_COLUMNS)
 
 
 class State(enum.Enum):
@@ -153,37 +138,6 @@ def next_state(current: State, c: Conditions) -> tuple[State, str]:
     if c.blocker is None and c.fresh and c.armed and c.mode_ok and not c.done:
         return State.ENGAGED, f"armed in {c.mode}"
     return State.READY, ""
-
-
-def guided_rate_reference(
-    law: LawOutput,
-    geo: PathSample,
-    k_g: float,
-    state: VesselState,
-    vessel: VesselModel,
-) -> float:
-    """r_d (rad/s) that makes the course error decay at k_g, eq. (7) solved for r.
-
-    See the module docstring: beta_dot = beta_dot_0 + c r from the sway equation with the
-    speed held (u_dot = 0), and r_d = (K s_dot + phi_los_dot - k_g Theta2 - beta_dot_0) / (1 + c).
-    phi_los_dot is the law's own (it includes a stateful law's integrator or adaptation).
-    """
-    phi_los_dot = law.phi_los_dot
-    u, v = state.u, state.v
-    U2 = u * u + v * v
-    beta_dot_0, c = 0.0, 0.0
-    if U2 > U_MIN * U_MIN:
-        beta_dot_0 = -u * (vessel.d22 / vessel.m22) * v / U2
-        c = -(vessel.m11 / vessel.m22) * u * u / U2  # > -1 because m22 > m11
-    return float((geo.K * law.s_dot + phi_los_dot - k_g * law.theta2 - beta_dot_0) / (1.0 + c))
-
-
-def guided_heading_gain(k2: float, k3: float) -> float:
-    """The slow root of s^2 + k3 s + k2 (1/s): the course error's dominant pole under (10)."""
-    disc = k3 * k3 - 4.0 * k2
-    if disc < 0:
-        return 0.5 * k3  # complex pair: their real part
-    return 0.5 * (k3 - math.sqrt(disc))
 
 
 # --------------------------------------------------------------------------- hooks and report
@@ -972,7 +926,9 @@ class Daemon:
         if not enc.spec.knows_tau:
             r_max = self.cfg.guided_max_yaw_rate
             r_ref = guided_rate_reference(law, path.eval(step.s), self.k_g, x, self.vessel)
-            r_d = min(r_max, max(-r_max, r_ref))
+            r_d = clamp_rate(r_ref, r_max)
+            if math.isnan(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
+                r_d = 0.0
         boot = self.boot_ms()
         sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot)
         self._send_setpoint(sp, tick)

@@ -22,64 +22,75 @@ or element-wise on numpy arrays.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 from .ops import ArrayOps, Ops, ScalarOps
+from .paths import PathSample
 
-__all__ = ["ArrayOps", "ScalarOps", "error_accelerations", "error_rates", "serret_frenet_errors"]
+__all__ = [
+    "ArrayOps",
+    "ErrorRates",
+    "PathErrors",
+    "ScalarOps",
+    "error_accelerations",
+    "error_rates",
+    "serret_frenet_errors",
+]
+
+
+class PathErrors(NamedTuple):
+    """The Serret-Frenet errors of eq. (3)."""
+
+    x_e: Any  # along-track error (m)
+    y_e: Any  # cross-track error (m), positive to the right of the path
+    phi_e: Any  # course error (rad), wrapped to [-pi, pi)
+
+
+class ErrorRates(NamedTuple):
+    """Their time derivatives, eq. (4)."""
+
+    x_e_dot: Any  # m/s
+    y_e_dot: Any  # m/s
+    phi_e_dot: Any  # rad/s
 
 
 def serret_frenet_errors(
-    x: Any, y: Any, psi: Any, beta: Any, x_p: Any, y_p: Any, phi_sf: Any, ops: Ops = ScalarOps
-) -> tuple[Any, Any, Any]:
+    x: Any, y: Any, psi: Any, beta: Any, geo: PathSample, ops: Ops = ScalarOps
+) -> PathErrors:
     """Along-track x_e (m), cross-track y_e (m) and course error phi_e (rad), eq. (3)."""
-    dx = x - x_p
-    dy = y - y_p
-    c = ops.cos(phi_sf)
-    sn = ops.sin(phi_sf)
-    x_e = c * dx + sn * dy
-    y_e = -sn * dx + c * dy
-    phi_e = ops.wrap(psi + beta - phi_sf)
-    return x_e, y_e, phi_e
+    dx = x - geo.x
+    dy = y - geo.y
+    c = ops.cos(geo.phi)
+    sn = ops.sin(geo.phi)
+    return PathErrors(c * dx + sn * dy, -sn * dx + c * dy, ops.wrap(psi + beta - geo.phi))
 
 
 def error_rates(
-    x_e: Any,
-    y_e: Any,
-    phi_e: Any,
-    U: Any,
-    K: Any,
-    s_dot: Any,
-    r: Any,
-    beta_dot: Any,
-    ops: Ops = ScalarOps,
-) -> tuple[Any, Any, Any]:
+    e: PathErrors, U: Any, K: Any, s_dot: Any, r: Any, beta_dot: Any, ops: Ops = ScalarOps
+) -> ErrorRates:
     """(x_e_dot, y_e_dot, phi_e_dot) of eq. (4)."""
-    x_e_dot = K * s_dot * y_e - s_dot + U * ops.cos(phi_e)
-    y_e_dot = -K * s_dot * x_e + U * ops.sin(phi_e)
-    phi_e_dot = r + beta_dot - K * s_dot
-    return x_e_dot, y_e_dot, phi_e_dot
+    return ErrorRates(
+        K * s_dot * e.y_e - s_dot + U * ops.cos(e.phi_e),
+        -K * s_dot * e.x_e + U * ops.sin(e.phi_e),
+        r + beta_dot - K * s_dot,
+    )
 
 
 def error_accelerations(
-    x_e: Any,
-    y_e: Any,
-    phi_e: Any,
-    x_e_dot: Any,
-    y_e_dot: Any,
-    phi_e_dot: Any,
+    e: PathErrors,
+    d: ErrorRates,
     U: Any,
     U_dot: Any,
-    K: Any,
-    dK: Any,
+    geo: PathSample,
     s_dot: Any,
     s_ddot: Any,
     ops: Ops = ScalarOps,
 ) -> tuple[Any, Any]:
     """(x_e_ddot, y_e_ddot): eq. (4) differentiated once more (see the module docstring)."""
-    c = ops.cos(phi_e)
-    sn = ops.sin(phi_e)
-    k_sd2 = dK * s_dot * s_dot + K * s_ddot  # d/dt (K s_dot)
-    x_e_ddot = k_sd2 * y_e + K * s_dot * y_e_dot - s_ddot + U_dot * c - U * sn * phi_e_dot
-    y_e_ddot = -k_sd2 * x_e - K * s_dot * x_e_dot + U_dot * sn + U * c * phi_e_dot
+    c = ops.cos(e.phi_e)
+    sn = ops.sin(e.phi_e)
+    K = geo.K
+    k_sd2 = geo.dK * s_dot * s_dot + K * s_ddot  # d/dt (K s_dot)
+    x_e_ddot = k_sd2 * e.y_e + K * s_dot * d.y_e_dot - s_ddot + U_dot * c - U * sn * d.phi_e_dot
+    y_e_ddot = -k_sd2 * e.x_e - K * s_dot * d.x_e_dot + U_dot * sn + U * c * d.phi_e_dot
     return x_e_ddot, y_e_ddot

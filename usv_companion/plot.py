@@ -30,7 +30,7 @@ def _pyplot():  # type: ignore[no-untyped-def]
 def plot_run(
     columns: Mapping[str, np.ndarray], path: Path, out_png: str | FsPath, title: str = ""
 ) -> None:
-    """Write a PNG of one run (columns as in :data:`usv_companion.simulate.LOG_COLUMNS`).
+    """Write a PNG of one run (columns as in :data:`usv_companion.columns.LOG_COLUMNS`).
 
     The trajectory panel shows east on the horizontal axis and north up, as a chart does.
     """

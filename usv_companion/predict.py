@@ -36,9 +36,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from sitl.plant import Plant
-
 from .controller import VesselState
+from .dynamics import Plant
 from .vessel import VesselModel
 
 MAX_HORIZON_S = 1.0  # longest prediction (s)

@@ -18,8 +18,9 @@ checks the float and the array paths agree to 1e-9). Two options of that engine:
 
 * ``current_observer``: a :class:`usv_companion.current_observer.CurrentObserver` (default
   gains) estimates the current from the ground velocity the law sees, and the law uses the
-  estimate (``control_law(..., current=...)``); its state is advanced like s (by its rate times
-  dt in zoh mode, as states of the integrator in continuous mode). History in
+  estimate (``Reference.current`` of :func:`usv_companion.controller.control_law`); its state
+  is advanced like s (by its rate times dt in zoh mode, as states of the integrator in
+  continuous mode). History in
   ``result.extras["observer_state"]``, shape (rows, 4): u_hat, v_hat, V_n_hat, V_e_hat.
 * ``speed_governor``: a :class:`usv_companion.speed_governor.SpeedGovernor` (defaults) scales
   u_d down while the yaw moment saturates (zoh mode only); the ``u_d`` column is the scaled one.
@@ -38,37 +39,13 @@ import numpy as np
 
 from .backstepping import BacksteppingGains
 from .batch import SETTLE_Y_E_M, BatchConfig, ControlMode, InitialStates, simulate_batch
+from .columns import LOG_COLUMNS
 from .controller import VesselState
 from .current_observer import CurrentObserver
 from .guidance import LookAhead, make_guidance
 from .mission.model import Mission
 from .speed_governor import SpeedGovernor
 from .vessel import VesselModel
-
-LOG_COLUMNS: tuple[str, ...] = (
-    "t",
-    "x",
-    "y",
-    "psi",
-    "u",
-    "v",
-    "r",
-    "s",
-    "x_e",
-    "y_e",
-    "phi_e",
-    "phi_los",
-    "theta1",
-    "theta2",
-    "theta3",
-    "tau_u",
-    "tau_r",
-    "tau_u_cmd",
-    "tau_r_cmd",
-    "s_dot",
-    "beta",
-    "u_d",
-)
 
 SETTLE_Y_E_FINE_M = 0.01  # m
 SETTLE_X_E_M = 0.1  # m

@@ -37,11 +37,12 @@ from typing import Any
 
 import numpy as np
 
+from ..columns import LOG_COLUMNS
 from ..errors import UsvError
 from ..frenet import serret_frenet_errors
 from ..mission.loader import load_mission
 from ..mission.model import Mission
-from ..simulate import LOG_COLUMNS, SimConfig, SimResult
+from ..simulate import SimConfig, SimResult
 from ..vessel_io import load_vessel
 
 DEFAULT_MISSION = "missions/paper-case1-circle.yaml"

@@ -7,8 +7,7 @@ import json
 import sys
 from typing import Any
 
-from sitl.environment import current_ned, parse_speed_dir
-
+from ..flows import current_ned, parse_speed_dir
 from ..guidance import GUIDANCE_LAWS, make_guidance
 from ..mission.loader import load_mission
 from ..simulate import SimConfig, simulate, stderr_progress, write_csv

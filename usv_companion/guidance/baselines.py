@@ -1,6 +1,6 @@
 """Baseline LOS laws with internal state: integral LOS (ILOS) and adaptive LOS (ALOS).
 
-Both reuse a look-ahead law Delta(x_e) of :mod:`usv_companion.guidance` (constant for the
+Both reuse a look-ahead law Delta(x_e) of :mod:`usv_companion.guidance.los` (constant for the
 textbook laws, the improved Delta of Liu et al. (2017), eq. (5), for the ``improved-*``
 variants) and the same virtual-target law s_dot = U (Delta + k_x x_e) / sqrt(Delta^2 + y_e^2)
 of eq. (12), so that in a comparison only the steering part differs.
@@ -83,9 +83,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
-from .errors import UsvError
-from .guidance import ClassicLOS, GuidanceTerms, ImprovedLOS, LookAhead, LosTerms
-from .ops import Ops, ScalarOps
+from ..errors import UsvError
+from ..ops import Ops, ScalarOps
+from .los import ClassicLOS, GuidanceTerms, ImprovedLOS, LookAhead, LosTerms
 
 Reference = Literal["course", "heading"]
 REFERENCES: tuple[str, ...] = ("course", "heading")

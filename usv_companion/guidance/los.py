@@ -16,7 +16,7 @@ For the corrected yaw law the closed-form first and second time derivatives of p
 s_dot are given too. The guidance gives a course reference (psi + beta), so the drift angle
 beta enters through the course error phi_e, not here.
 
-Laws with internal state (ILOS, ALOS: :mod:`usv_companion.guidance_baselines`) also satisfy
+Laws with internal state (ILOS, ALOS: :mod:`usv_companion.guidance.baselines`) also satisfy
 :class:`StatefulGuidance`: ``n_states`` states z, advanced by the caller with the z_dot the law
 returns, and ``guide(...)``, which gives phi_los with its closed-form derivatives (including the
 integrator dynamics) for the corrected yaw law. Their ``reference`` says whether phi_los is a
@@ -29,8 +29,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
-from .errors import UsvError
-from .ops import Ops, ScalarOps
+from ..errors import UsvError
+from ..ops import Ops, ScalarOps
 
 
 class LookAhead(Protocol):
@@ -192,37 +192,3 @@ def los_acceleration(
     delta_ddot = t.dd_delta * x_e_dot * x_e_dot + t.d_delta * x_e_ddot
     num2 = t.delta * y_e_ddot - y_e * delta_ddot
     return -(num2 * t.w2 - num1 * 2.0 * (t.delta * delta_dot + y_e * y_e_dot)) / (t.w2 * t.w2)
-
-
-GUIDANCE_LAWS: tuple[str, ...] = (
-    "improved-los",
-    "classic-los",
-    "ilos",
-    "alos",
-    "improved-ilos",
-    "improved-alos",
-)
-
-
-def make_guidance(name: str, reference: LookAhead | None = None) -> LookAhead:
-    """A guidance law by name, sharing the gains of ``reference`` where they carry over.
-
-    ``classic-los`` built from an improved-LOS reference takes Delta = sqrt(l1) / l3 and
-    k_x = l4 / l3, the improved law's look-ahead and along-track gain at x_e = 0, so that a
-    comparison differs only in the look-ahead's dependence on x_e. The stateful baselines
-    (``ilos``, ``alos``, ``improved-ilos``, ``improved-alos``) are built the same way by
-    :func:`usv_companion.guidance_baselines.make_baseline`.
-    """
-    if reference is not None and name == reference.name:
-        return reference
-    if name == "improved-los":
-        return ImprovedLOS()
-    if name == "classic-los":
-        if isinstance(reference, ImprovedLOS):
-            return ClassicLOS(delta=math.sqrt(reference.l1) / reference.l3, k_x=reference.k_x)
-        return ClassicLOS()
-    if name in GUIDANCE_LAWS:
-        from .guidance_baselines import make_baseline  # the baselines import this module
-
-        return make_baseline(name, reference)
-    raise UsvError(f"unknown guidance law {name!r}; known: {', '.join(GUIDANCE_LAWS)}")
