@@ -340,7 +340,7 @@ def simulate_batch(
                 geo = path.eval(s)
                 beta = ops.atan2(v_g, u_g)
                 x_e, y_e, phi_e = serret_frenet_errors(
-                    state[0], state[1], state[2], beta, geo.x, geo.y, geo.phi, ops
+                    state[0], state[1], state[2], beta, geo, ops
                 )
             values = (
                 state[0],

@@ -189,9 +189,7 @@ def truth_columns(
     phi_e = np.empty_like(t)
     for i in range(len(t)):
         g = mission.path.eval(float(s[i]))
-        x_e[i], y_e[i], phi_e[i] = serret_frenet_errors(
-            x[i], y[i], psi[i], beta[i], g.x, g.y, g.phi
-        )
+        x_e[i], y_e[i], phi_e[i] = serret_frenet_errors(x[i], y[i], psi[i], beta[i], g)
     cols: dict[str, np.ndarray] = {
         "t": t - t_start,
         "x": x,
