@@ -1,12 +1,11 @@
-"""Safe arithmetic expressions in one variable, with symbolic derivatives: never ``eval``.
+"""Safe arithmetic expressions in one variable, read with Python's own parser: never ``eval``.
 
-Curve legs give x(s) and y(s) as text. This module tokenizes and parses that text with a grammar
-of our own, evaluates it on numpy arrays, and differentiates it symbolically, so that
-:class:`usv_companion.paths.Parametric` gets (f, f', f'', f''') without numerical
-differentiation.
+Curve legs give x(s) and y(s) as text. Python's :mod:`ast` parses that text and a whitelist of
+node kinds turns the tree into a :class:`~usv_companion.mission.symbolic.Node` tree, which
+:mod:`~usv_companion.mission.symbolic` differentiates and evaluates on numpy arrays.
 
-Grammar (``^`` and ``**`` are the same operator, right-associative; unary minus binds looser than
-a power, so ``-s^2 = -(s^2)``)::
+The language (``^`` and ``**`` are the same operator, right-associative; unary minus binds looser
+than a power, so ``-s^2 = -(s^2)``; both as in Python once ``^`` is read as ``**``)::
 
     expr   := term (("+" | "-") term)*
     term   := unary (("*" | "/") unary)*
@@ -15,39 +14,74 @@ a power, so ``-s^2 = -(s^2)``)::
     atom   := NUMBER | "s" | "pi" | FUNC "(" expr ("," expr)* ")" | "(" expr ")"
     FUNC   := sin cos tan asin acos atan atan2 sqrt exp log abs min max
 
-Anything else (other names, ``_``, ``.`` after a name, ``[``, quotes, keywords such as
-``lambda``, an exponent above :data:`MAX_EXPONENT` in magnitude) is refused with an
-:class:`~usv_companion.errors.ExpressionError` whose ``pos`` is the 0-based offset of the
-offending token. The length of the text, the nesting depth and the size of the derivative trees
-are bounded, so every expression is refused or accepted quickly.
+Reading takes three steps, each refusing with an :class:`~usv_companion.errors.ExpressionError`
+whose ``pos`` is the 0-based offset of the offending token, the first problem in text order:
 
-Derivative rules (for f = f(u), u = u(s), primes are d/ds)::
+1. :func:`scan` splits the text with one regular expression; a character outside the language
+   (``[``, quotes, ``#``, ``.`` after a name, ...) or a malformed number ends the tokens there.
+2. :func:`_check` walks the tokens once, as a stack of open parentheses, and names what a
+   parser's bare "invalid syntax" would not: a missing operator or ``)``, an unknown name (with
+   the closest known one), a keyword, a function without arguments or with the wrong number of
+   them, nesting deeper than :data:`MAX_DEPTH`.
+3. ``ast.parse`` builds the tree, and :func:`_build` admits only ``BinOp`` (+ - * / **),
+   ``UnaryOp`` (+ -), ``Call`` of a name of :data:`FUNCTIONS`, ``Name`` (the variable, ``pi``)
+   and numeric ``Constant`` nodes; anything else (an attribute, a lambda, a subscript, a
+   comprehension, ...) is refused. Building checks what needs values: an exponent above
+   :data:`MAX_EXPONENT` in magnitude, a division by a constant zero, the size of the tree.
 
-    (a b)' = a' b + a b'         (a / b)' = a' / b - a b' / b^2
-    (a^c)' = c a^(c-1) a'        (a^b)' = a^b (b' log a + b a' / a)
-    sin' = cos, cos' = -sin, tan' = 1 + tan^2, asin' = 1/sqrt(1-u^2), acos' = -asin',
-    atan' = 1/(1+u^2), atan2(y, x)' = (x y' - y x') / (x^2 + y^2), sqrt' = 1/(2 sqrt u),
-    exp' = exp, log' = 1/u, abs' = sign(u), min/max' = the derivative of the selected argument
-
-This module is pure: numpy only.
+The length of the text, the nesting depth and the size of the trees are bounded, so every
+expression is refused or accepted quickly. This module is pure: numpy and the standard library.
 """
 
 from __future__ import annotations
 
+import ast
 import math
-from collections.abc import Callable, Sequence
+import re
+from collections.abc import Callable
 from dataclasses import dataclass
+from difflib import get_close_matches
 
 import numpy as np
 
 from ..errors import ExpressionError
+from .symbolic import (
+    ZERO,
+    Node,
+    add,
+    call,
+    compile_program,
+    derivative,
+    div,
+    evaluate,
+    first_nonfinite,
+    mul,
+    neg,
+    num,
+    power,
+    run_program,
+    sub,
+    to_text,
+)
+
+__all__ = [
+    "CONSTANTS",
+    "FUNCTIONS",
+    "MAX_EXPONENT",
+    "Expression",
+    "Token",
+    "admitted",
+    "first_nonfinite",
+    "parse",
+    "parse_constant",
+    "scan",
+    "to_text",
+]
 
 MAX_LENGTH = 2000  # characters in one expression
-MAX_DEPTH = 60  # nesting of parentheses, calls and unary signs
+MAX_DEPTH = 60  # nesting of parentheses, calls, unary signs and exponents
 MAX_EXPONENT = 64.0  # largest |constant exponent| accepted
-MAX_NODES = 50_000  # size of an expression tree, derivatives included
 MAX_NUMBER = 1e12  # largest numeric literal
-MAX_TREE_DEPTH = 150  # depth of an expression tree (its derivatives included)
 
 FUNCTIONS: dict[str, tuple[int, int]] = {  # name: (min args, max args)
     "sin": (1, 1),
@@ -66,6 +100,76 @@ FUNCTIONS: dict[str, tuple[int, int]] = {  # name: (min args, max args)
 }
 CONSTANTS: dict[str, float] = {"pi": math.pi}
 
+# --------------------------------------------------------------------------- 1. tokens
+
+
+@dataclass(frozen=True)
+class Token:
+    kind: str  # num, name, op, lpar, rpar, comma, end, bad (text holds the message)
+    text: str  # "^" for both ^ and **
+    pos: int  # 0-based offset
+    value: float = 0.0
+
+
+_TOKEN = re.compile(
+    r"""(?P<ws>[ \t\r\n]+)
+      | (?P<num>(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)
+      | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
+      | (?P<op>\*\*|[-+*/^])
+      | (?P<lpar>\() | (?P<rpar>\)) | (?P<comma>,)""",
+    re.VERBOSE,
+)
+_WORD = re.compile(r"[A-Za-z0-9_]*")
+
+
+def scan(text: str) -> list[Token]:
+    """The tokens of ``text``, ending with an ``end`` token, or with a ``bad`` token at the first
+    character outside the language (its message is reported when the check gets there, so that
+    problems come in text order)."""
+    out: list[Token] = []
+    i, n = 0, len(text)
+    while i < n:
+        m = _TOKEN.match(text, i)
+        if m is None:
+            what = "attribute access ('.') is not allowed" if text[i] == "." else None
+            out.append(Token("bad", what or f"unexpected character {text[i]!r}", i))
+            return out
+        kind, j = m.lastgroup or "", m.end()
+        if kind == "num":
+            lit = m.group()
+            value = float(lit)
+            if not (math.isfinite(value) and abs(value) <= MAX_NUMBER):
+                out.append(Token("bad", f"number {lit} is too large", i))
+                return out
+            out.append(Token("num", lit, i, value))
+            problem = _after_number(text, lit, j)
+            if problem is not None:
+                out.append(problem)
+                return out
+        elif kind == "op":
+            out.append(Token("op", "^" if m.group() in ("^", "**") else m.group(), i))
+        elif kind != "ws":
+            out.append(Token(kind, m.group(), i))
+        i = j
+    out.append(Token("end", "", n))
+    return out
+
+
+def _after_number(text: str, lit: str, j: int) -> Token | None:
+    """A ``bad`` token when the number ``lit``, ending at ``j``, runs into a name or a dot."""
+    after = text[j : j + 1]
+    if after.isascii() and (after.isalpha() or after == "_"):
+        word = _WORD.match(text, j).group()  # type: ignore[union-attr]
+        msg = f"missing operator between {lit} and {word!r} (write {lit}*{word} to multiply)"
+        return Token("bad", msg, j)
+    if after == ".":
+        return Token("bad", f"unexpected '.' after the number {lit}", j)
+    return None
+
+
+# --------------------------------------------------------------------------- 2. the check
+
+
 _PY_KEYWORDS = frozenset(
     (
         *("lambda", "import", "def", "class", "return", "yield", "for", "while", "if", "else"),
@@ -76,670 +180,295 @@ _PY_KEYWORDS = frozenset(
 )
 
 
-# --------------------------------------------------------------------------- tokens
+@dataclass
+class _Open:
+    """An open parenthesis of the check: a group ``(``, or the call of ``name``."""
+
+    opener: Token
+    name: str = ""  # the function, for a call
+    n_args: int = 1
+    pending: int = 0  # unary signs and exponents open at this level (they count as depth)
 
 
-@dataclass(frozen=True)
-class Token:
-    kind: str  # num, name, op, lpar, rpar, comma, end, bad (text holds the message)
-    text: str
-    pos: int  # 0-based offset
-    value: float = 0.0
+def _check(toks: list[Token], text: str, variable: str) -> None:
+    """Refuse the first problem of ``toks`` in text order; return when they form an expression.
 
-
-def tokenize(text: str) -> list[Token]:
-    """Split ``text`` into tokens; the first character outside the grammar ends the list with a
-    ``bad`` token, which the parser reports when it gets there (so errors come in text order).
+    One pass with a stack of open parentheses: ``want_value`` says whether a value (number, name,
+    call, ``(`` or a sign) or an operator comes next.
     """
-    try:
-        return _tokenize(text)
-    except ExpressionError as exc:
-        if exc.pos == MAX_LENGTH and len(text) > MAX_LENGTH:
+
+    def fail(message: str, tok: Token) -> ExpressionError:
+        return ExpressionError(message, tok.pos, text)
+
+    def at(k: int) -> Token:
+        if toks[k].kind == "bad":
+            raise fail(toks[k].text, toks[k])
+        return toks[k]
+
+    def enter(k: int) -> None:
+        if len(stack) - 1 + sum(o.pending for o in stack) > MAX_DEPTH:
+            raise fail(f"expression is nested more than {MAX_DEPTH} levels deep", at(k))
+
+    stack = [_Open(toks[0])]  # the bottom entry is the whole expression
+    if at(0).kind == "end":
+        raise fail("empty expression", toks[0])
+    want_value, k = True, 0
+    while True:
+        t, top = at(k), stack[-1]
+        if want_value:
+            if t.kind == "op" and t.text in "+-":
+                top.pending += 1
+                enter(k + 1)
+            elif t.kind == "lpar":
+                stack.append(_Open(t))
+                enter(k + 1)
+            elif t.kind == "name":
+                if _check_name(t, toks[k + 1], variable, fail):  # a call: "(" follows
+                    k += 1
+                    stack.append(_Open(t, t.text))
+                    enter(k + 1)
+                    if at(k + 1).kind == "rpar":
+                        raise fail(f"{t.text}() needs an argument", toks[k + 1])
+                else:
+                    want_value = False
+            elif t.kind == "num":
+                want_value = False
+            elif t.kind == "end":
+                raise fail("expression ends where a value was expected", t)
+            elif t.kind == "rpar":
+                raise fail("unexpected ')': a value was expected", t)
+            else:
+                raise fail(f"unexpected {t.text!r}: a value was expected", t)
+            k += 1
+            continue
+        if t.kind == "op" and t.text == "^":
+            at(k + 1)  # a bad character right after the operator comes first
+            top.pending += 1
+            enter(k + 1)
+            want_value = True
+        elif t.kind == "op":
+            top.pending = 0
+            want_value = True
+        elif len(stack) == 1:
+            if t.kind == "end":
+                return
+            if t.kind == "rpar":
+                raise fail("unbalanced ')'", t)
+            if t.kind in ("num", "name", "lpar"):
+                raise fail(f"missing operator before {t.text!r}", t)
+            raise fail(f"unexpected {t.text!r}", t)
+        elif not top.name:
+            if t.kind != "rpar":
+                raise fail("missing ')'", t if t.kind != "end" else top.opener)
+            stack.pop()
+        elif t.kind == "comma":
+            top.n_args += 1
+            top.pending = 0
+            want_value = True
+        elif t.kind == "rpar":
+            stack.pop()
+            lo, hi = FUNCTIONS[top.name]
+            if not (lo <= top.n_args <= hi):
+                want = str(lo) if lo == hi else f"{lo} to {hi}"
+                raise fail(f"{top.name} takes {want} argument(s), got {top.n_args}", top.opener)
+        else:
+            raise fail(f"missing ')' or ',' in the call of {top.name}", t)
+        k += 1
+
+
+def _check_name(
+    t: Token, after: Token, variable: str, fail: Callable[[str, Token], ExpressionError]
+) -> bool:
+    """Refuse a name that is not the variable, a constant or a called function (reported before
+    whatever follows it); True when it starts a call."""
+    name, is_call = t.text, after.kind == "lpar"
+    if name in FUNCTIONS:
+        if not is_call:
+            raise fail(f"function {name} needs its arguments in parentheses", t)
+        return True
+    if name == variable or name in CONSTANTS:
+        return False
+    if name in _PY_KEYWORDS:
+        raise fail(f"{name!r} is not allowed in an expression", t)
+    if name.startswith("_"):
+        raise fail(f"name {name!r} is not allowed", t)
+    if is_call:
+        close = get_close_matches(name, list(FUNCTIONS), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise fail(f"unknown function {name!r}{hint} (known: {', '.join(FUNCTIONS)})", t)
+    close = get_close_matches(name, [variable, *CONSTANTS, *FUNCTIONS], n=1, cutoff=0.6)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    raise fail(
+        f"unknown name {name!r}{hint} (an expression may use {variable}, pi and the functions "
+        + ", ".join(FUNCTIONS)
+        + ")",
+        t,
+    )
+
+
+# --------------------------------------------------------------------------- 3. the tree
+
+
+_BINARY: dict[type[ast.operator], Callable[[Node, Node], Node]] = {
+    ast.Add: add,
+    ast.Sub: sub,
+    ast.Mult: mul,
+    ast.Div: div,
+    ast.Pow: power,
+}
+_REFUSED: dict[type[ast.AST], str] = {  # what the whitelist says of a node kind it refuses
+    ast.Attribute: "attribute access ('.') is not allowed",
+    ast.Lambda: "'lambda' is not allowed in an expression",
+    ast.Subscript: "subscripts ('[...]') are not allowed",
+    ast.ListComp: "comprehensions are not allowed",
+    ast.SetComp: "comprehensions are not allowed",
+    ast.DictComp: "comprehensions are not allowed",
+    ast.GeneratorExp: "comprehensions are not allowed",
+}
+
+
+class _Source:
+    """``toks`` as Python source, one token apart from the next, and back from offsets."""
+
+    def __init__(self, toks: list[Token], text: str) -> None:
+        self.text = text
+        self.toks = toks
+        parts: list[str] = []
+        self.index: dict[int, int] = {}  # offset in self.python -> index in toks
+        at = 0
+        for i, t in enumerate(toks[:-1]):
+            piece = repr(t.value) if t.kind == "num" else "**" if t.text == "^" else t.text
+            self.index[at] = i
+            parts.append(piece)
+            at += len(piece) + 1
+        self.index[at] = len(toks) - 1
+        self.python = " ".join(parts)
+
+    def token(self, col: int) -> int:
+        """The index of the token that starts at ``col``, or the first one after it."""
+        while col not in self.index:
+            col += 1
+        return self.index[col]
+
+    def pos(self, node: ast.AST) -> int:
+        """The offset in the original text where ``node`` starts."""
+        return self.toks[self.token(node.col_offset)].pos  # type: ignore[attr-defined]
+
+    def after(self, node: ast.AST) -> Token:
+        """The first token after ``node`` (its enclosing ``)`` or operator, or the end)."""
+        return self.toks[self.token(node.end_col_offset)]  # type: ignore[attr-defined]
+
+    def operator(self, node: ast.BinOp) -> int:
+        """The index of the operator token of ``node``: the first token after its left operand
+        that is not one of that operand's closing parentheses."""
+        i = self.token(node.left.end_col_offset)  # type: ignore[arg-type]
+        while self.toks[i].kind == "rpar":
+            i += 1
+        return i
+
+    def fail(self, message: str, pos: int) -> ExpressionError:
+        return ExpressionError(message, pos, self.text)
+
+
+def _build(tree: ast.Expression, src: _Source, variable: str) -> Node:
+    """The whitelisted ``tree`` as a Node tree, children before parents (left to right, as the
+    values are needed), without recursion so that long chains cannot exhaust the stack."""
+    done: dict[int, Node] = {}
+    stack: list[tuple[ast.AST, bool]] = [(tree.body, False)]
+    while stack:
+        node, ready = stack.pop()
+        try:
+            children = admitted(node, variable)
+        except ExpressionError as exc:  # unreachable after the check: the whitelist is the guard
+            raise src.fail(exc.message, src.pos(node)) from None
+        if not ready and children:
+            stack.append((node, True))
+            stack.extend((c, False) for c in reversed(children))
+            continue
+        try:
+            done[id(node)] = _node(node, [done[id(c)] for c in children], src, variable)
+        except ExpressionError as exc:
+            if exc.pos is None:  # a tree grew too large: point past the node, as it completes
+                raise src.fail(exc.message, src.after(node).pos) from None
             raise
-        return [*_tokenize(text[: exc.pos])[:-1], Token("bad", exc.message, exc.pos or 0)]
+    return done[id(tree.body)]
 
 
-def _tokenize(text: str) -> list[Token]:
+def admitted(node: ast.AST, variable: str = "s") -> list[ast.expr]:
+    """The operands of ``node`` when the whitelist admits its kind; else raise
+    :class:`ExpressionError` (``pos`` is the node's offset in the Python text)."""
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+        return [node.left, node.right]
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.UAdd | ast.USub):
+        return [node.operand]
+    if isinstance(node, ast.Call):
+        name = node.func.id if isinstance(node.func, ast.Name) else ""
+        if name not in FUNCTIONS or node.keywords:
+            what = f"only the functions {', '.join(FUNCTIONS)} may be called"
+            raise ExpressionError(what, node.col_offset)
+        lo, hi = FUNCTIONS[name]
+        if not lo <= len(node.args) <= hi or any(isinstance(a, ast.Starred) for a in node.args):
+            raise ExpressionError(f"{name} takes {lo} to {hi} plain argument(s)", node.col_offset)
+        return list(node.args)
+    if isinstance(node, ast.Name) and (node.id == variable or node.id in CONSTANTS):
+        return []
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return []
+    what = _REFUSED.get(type(node), f"{type(node).__name__} is not allowed in an expression")
+    raise ExpressionError(what, getattr(node, "col_offset", 0))
+
+
+def _node(node: ast.AST, args: list[Node], src: _Source, variable: str) -> Node:
+    """One whitelisted node, its operands already built (simplified and folded as it goes)."""
+    if isinstance(node, ast.Constant):
+        return num(float(node.value))
+    if isinstance(node, ast.Name):
+        if node.id == variable:
+            return Node("var", (), variable, src.pos(node))
+        return num(CONSTANTS[node.id])
+    if isinstance(node, ast.UnaryOp):
+        return neg(args[0]) if isinstance(node.op, ast.USub) else args[0]
+    if isinstance(node, ast.Call):
+        name, pos = node.func.id, src.pos(node)  # type: ignore[attr-defined]
+        if name in ("min", "max"):
+            acc = args[0]
+            for a in args[1:]:
+                acc = call(name, (acc, a), pos)
+            return acc
+        return call(name, tuple(args), pos)
+    assert isinstance(node, ast.BinOp)
+    i = src.operator(node)
+    op = src.toks[i]
+    lhs, rhs = args
+    if isinstance(node.op, ast.Div) and rhs == ZERO:
+        raise src.fail("division by zero", op.pos)
+    if isinstance(node.op, ast.Pow) and rhs.is_const and abs(rhs.value) > MAX_EXPONENT:  # type: ignore[arg-type]
+        start = src.toks[i + 1]
+        raise src.fail(
+            f"exponent {rhs.value:g} is too large (at most {MAX_EXPONENT:g} in magnitude)",
+            start.pos,
+        )
+    out = _BINARY[type(node.op)](lhs, rhs)
+    if out.pos < 0 and not out.is_const:
+        out.pos = op.pos  # messages about this value point at its operator
+    return out
+
+
+def _read(text: str, variable: str) -> Node:
     if len(text) > MAX_LENGTH:
         raise ExpressionError(
             f"expression is too long ({len(text)} characters; the limit is {MAX_LENGTH})",
             MAX_LENGTH,
             text,
         )
-    out: list[Token] = []
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if c in " \t\r\n":
-            i += 1
-            continue
-        if c.isascii() and (c.isdigit() or (c == "." and i + 1 < n and text[i + 1].isdigit())):
-            j = i
-            while j < n and text[j].isascii() and text[j].isdigit():
-                j += 1
-            if j < n and text[j] == ".":
-                j += 1
-                while j < n and text[j].isascii() and text[j].isdigit():
-                    j += 1
-            if j < n and text[j] in "eE":
-                k = j + 1
-                if k < n and text[k] in "+-":
-                    k += 1
-                if k < n and text[k].isascii() and text[k].isdigit():
-                    while k < n and text[k].isascii() and text[k].isdigit():
-                        k += 1
-                    j = k
-            lit = text[i:j]
-            value = float(lit)
-            if not (math.isfinite(value) and abs(value) <= MAX_NUMBER):
-                raise ExpressionError(f"number {lit} is too large", i, text)
-            if j < n and text[j].isascii() and (text[j].isalpha() or text[j] == "_"):
-                k = j
-                while k < n and text[k].isascii() and (text[k].isalnum() or text[k] == "_"):
-                    k += 1
-                raise ExpressionError(
-                    f"missing operator between {lit} and {text[j:k]!r} (write {lit}*{text[j:k]} "
-                    "to multiply)",
-                    j,
-                    text,
-                )
-            if j < n and text[j] == ".":
-                raise ExpressionError(f"unexpected '.' after the number {lit}", j, text)
-            out.append(Token("num", lit, i, value))
-            i = j
-            continue
-        if c.isascii() and (c.isalpha() or c == "_"):
-            j = i
-            while j < n and text[j].isascii() and (text[j].isalnum() or text[j] == "_"):
-                j += 1
-            out.append(Token("name", text[i:j], i))
-            i = j
-            continue
-        if c == "*" and text.startswith("**", i):
-            out.append(Token("op", "^", i))
-            i += 2
-            continue
-        if c in "+-*/^":
-            out.append(Token("op", c, i))
-            i += 1
-            continue
-        if c == "(":
-            out.append(Token("lpar", c, i))
-        elif c == ")":
-            out.append(Token("rpar", c, i))
-        elif c == ",":
-            out.append(Token("comma", c, i))
-        elif c == ".":
-            raise ExpressionError("attribute access ('.') is not allowed", i, text)
-        else:
-            raise ExpressionError(f"unexpected character {c!r}", i, text)
-        i += 1
-    out.append(Token("end", "", n))
-    return out
-
-
-# --------------------------------------------------------------------------- trees
-
-
-class Node:
-    """An interned expression node: op, children, constant value or name, source position."""
-
-    __slots__ = ("_hash", "args", "depth", "op", "pos", "size", "value")
-
-    def __init__(
-        self, op: str, args: tuple[Node, ...] = (), value: float | str = 0.0, pos: int = -1
-    ) -> None:
-        self.op = op
-        self.args = args
-        self.value = value
-        self.pos = pos
-        self.size = 1 + sum(a.size for a in args)
-        self.depth = 1 + max((a.depth for a in args), default=0)
-        self._hash = hash((op, args, value))
-
-    def __hash__(self) -> int:
-        return self._hash
-
-    def __eq__(self, other: object) -> bool:
-        if self is other:
-            return True
-        if not isinstance(other, Node) or self._hash != other._hash:
-            return False
-        return self.op == other.op and self.value == other.value and self.args == other.args
-
-    def __repr__(self) -> str:
-        return f"Node({to_text(self)!r})"
-
-    @property
-    def is_const(self) -> bool:
-        return self.op == "num"
-
-
-def num(v: float) -> Node:
-    return Node("num", (), float(v))
-
-
-def _fold(v: float) -> Node | None:
-    """A constant node for a folded value, or None when it overflows (then kept symbolic)."""
-    return num(v) if math.isfinite(v) else None
-
-
-ZERO, ONE, TWO = num(0.0), num(1.0), num(2.0)
-VAR = Node("var", (), "s")
-
-
-def _check_size(node: Node) -> Node:
-    if node.depth > MAX_TREE_DEPTH:
-        raise ExpressionError(
-            f"expression is too long a chain of operations (deeper than {MAX_TREE_DEPTH})"
-        )
-    if node.size > MAX_NODES:
-        raise ExpressionError(
-            f"expression is too complex to differentiate (more than {MAX_NODES} terms)"
-        )
-    return node
-
-
-def add(a: Node, b: Node) -> Node:
-    if a.is_const and b.is_const and (f := _fold(a.value + b.value)) is not None:  # type: ignore[operator]
-        return f
-    if a == ZERO:
-        return b
-    if b == ZERO:
-        return a
-    return _check_size(Node("add", (a, b)))
-
-
-def neg(a: Node) -> Node:
-    if a.is_const:
-        return num(-a.value)  # type: ignore[operator]
-    if a.op == "neg":
-        return a.args[0]
-    return _check_size(Node("neg", (a,)))
-
-
-def sub(a: Node, b: Node) -> Node:
-    if a.is_const and b.is_const and (f := _fold(a.value - b.value)) is not None:  # type: ignore[operator]
-        return f
-    if b == ZERO:
-        return a
-    if a == ZERO:
-        return neg(b)
-    if a == b:
-        return ZERO
-    return _check_size(Node("sub", (a, b)))
-
-
-def mul(a: Node, b: Node) -> Node:
-    if a.is_const and b.is_const and (f := _fold(a.value * b.value)) is not None:  # type: ignore[operator]
-        return f
-    if a == ZERO or b == ZERO:
-        return ZERO
-    if a == ONE:
-        return b
-    if b == ONE:
-        return a
-    if a.is_const and a.value == -1.0:
-        return neg(b)
-    if b.is_const and b.value == -1.0:
-        return neg(a)
-    return _check_size(Node("mul", (a, b)))
-
-
-def div(a: Node, b: Node) -> Node:
-    if a == ZERO and b != ZERO:
-        return ZERO
-    if b == ONE:
-        return a
-    if a.is_const and b.is_const and b.value != 0.0:
-        f = _fold(a.value / b.value)  # type: ignore[operator]
-        if f is not None:
-            return f
-    return _check_size(Node("div", (a, b)))
-
-
-def power(a: Node, b: Node) -> Node:
-    if b == ZERO:
-        return ONE
-    if b == ONE:
-        return a
-    if a.is_const and b.is_const:
-        with np.errstate(all="ignore"):
-            v = float(np.power(np.float64(a.value), np.float64(b.value)))
-        if math.isfinite(v):
-            return num(v)
-    return _check_size(Node("pow", (a, b)))
-
-
-def call(name: str, args: tuple[Node, ...], pos: int = -1) -> Node:
-    if all(a.is_const for a in args) and name in _UFUNCS:
-        with np.errstate(all="ignore"):
-            v = float(_UFUNCS[name](*(np.float64(a.value) for a in args)))
-        if math.isfinite(v):
-            return num(v)
-    return _check_size(Node("call", args, name, pos))
-
-
-def select_le(a: Node, b: Node, then: Node, other: Node) -> Node:
-    """``then`` where a <= b, else ``other`` (internal: derivative of min and max)."""
-    if then == other:
-        return then
-    return _check_size(Node("le", (a, b, then, other)))
-
-
-def _fold_minmax(name: str, args: tuple[Node, ...], pos: int) -> Node:
-    acc = args[0]
-    for a in args[1:]:
-        acc = call(name, (acc, a), pos)
-    return acc
-
-
-_UFUNCS: dict[str, Callable[..., np.ndarray]] = {
-    "sin": np.sin,
-    "cos": np.cos,
-    "tan": np.tan,
-    "asin": np.arcsin,
-    "acos": np.arccos,
-    "atan": np.arctan,
-    "atan2": np.arctan2,
-    "sqrt": np.sqrt,
-    "exp": np.exp,
-    "log": np.log,
-    "abs": np.abs,
-    "min": np.minimum,
-    "max": np.maximum,
-    "sign": np.sign,
-}
-
-
-# --------------------------------------------------------------------------- parser
-
-
-def _at(node: Node, tok: Token) -> Node:
-    """Give a node built for an operator token the token's position (for messages)."""
-    if node.pos < 0 and not node.is_const:
-        node.pos = tok.pos
-    return node
-
-
-class _Parser:
-    def __init__(self, text: str, variable: str) -> None:
-        self.text = text
-        self.variable = variable
-        self.toks = tokenize(text)
-        self.i = 0
-        self.depth = 0
-
-    def fail(self, message: str, tok: Token) -> ExpressionError:
-        return ExpressionError(message, tok.pos, self.text)
-
-    @property
-    def tok(self) -> Token:
-        t = self.toks[self.i]
-        if t.kind == "bad":
-            raise ExpressionError(t.text, t.pos, self.text)
-        return t
-
-    def take(self) -> Token:
-        t = self.tok
-        self.i += 1
-        return t
-
-    def enter(self) -> None:
-        self.depth += 1
-        if self.depth > MAX_DEPTH:
-            raise self.fail(f"expression is nested more than {MAX_DEPTH} levels deep", self.tok)
-
-    def parse(self) -> Node:
-        try:
-            return self._parse()
-        except ExpressionError as exc:
-            if exc.pos is None:
-                raise ExpressionError(exc.message, self.tok.pos, self.text) from None
-            raise
-        except RecursionError:
-            raise self.fail("expression is nested too deeply", self.tok) from None
-
-    def _parse(self) -> Node:
-        if self.tok.kind == "end":
-            raise self.fail("empty expression", self.tok)
-        node = self.expr()
-        t = self.tok
-        if t.kind != "end":
-            if t.kind == "rpar":
-                raise self.fail("unbalanced ')'", t)
-            if t.kind in ("num", "name", "lpar"):
-                raise self.fail(f"missing operator before {t.text!r}", t)
-            raise self.fail(f"unexpected {t.text!r}", t)
-        return node
-
-    def expr(self) -> Node:
-        node = self.term()
-        while self.tok.kind == "op" and self.tok.text in "+-":
-            t = self.take()
-            rhs = self.term()
-            node = _at(add(node, rhs) if t.text == "+" else sub(node, rhs), t)
-        return node
-
-    def term(self) -> Node:
-        node = self.unary()
-        while self.tok.kind == "op" and self.tok.text in "*/":
-            t = self.take()
-            rhs = self.unary()
-            if t.text == "/" and rhs == ZERO:
-                raise self.fail("division by zero", t)
-            node = _at(mul(node, rhs) if t.text == "*" else div(node, rhs), t)
-        return node
-
-    def unary(self) -> Node:
-        if self.tok.kind == "op" and self.tok.text in "+-":
-            op = self.take().text
-            self.enter()
-            try:
-                inner = self.unary()
-            finally:
-                self.depth -= 1
-            return inner if op == "+" else neg(inner)
-        return self.power()
-
-    def power(self) -> Node:
-        base = self.atom()
-        if self.tok.kind == "op" and self.tok.text == "^":
-            op_tok = self.take()
-            start = self.tok
-            self.enter()
-            try:
-                exponent = self.unary()
-            finally:
-                self.depth -= 1
-            if exponent.is_const and abs(exponent.value) > MAX_EXPONENT:  # type: ignore[arg-type]
-                raise self.fail(
-                    f"exponent {exponent.value:g} is too large (at most {MAX_EXPONENT:g} in "
-                    "magnitude)",
-                    start,
-                )
-            return _at(power(base, exponent), op_tok)
-        return base
-
-    def atom(self) -> Node:
-        t = self.tok
-        if t.kind == "num":
-            self.take()
-            return num(t.value)
-        if t.kind == "lpar":
-            self.take()
-            self.enter()
-            try:
-                node = self.expr()
-            finally:
-                self.depth -= 1
-            if self.tok.kind != "rpar":
-                raise self.fail("missing ')'", self.tok if self.tok.kind != "end" else t)
-            self.take()
-            return node
-        if t.kind == "name":
-            return self.name()
-        if t.kind == "end":
-            raise self.fail("expression ends where a value was expected", t)
-        if t.kind == "rpar":
-            raise self.fail("unexpected ')': a value was expected", t)
-        raise self.fail(f"unexpected {t.text!r}: a value was expected", t)
-
-    def name(self) -> Node:
-        t = self.take()
-        name = t.text
-        is_call = self.toks[self.i].kind == "lpar"  # peek: report this name before what follows
-        if name in FUNCTIONS:
-            if not is_call:
-                raise self.fail(f"function {name} needs its arguments in parentheses", t)
-            return self.call(t)
-        if name == self.variable:
-            return Node("var", (), self.variable, t.pos)
-        if name in CONSTANTS:
-            return num(CONSTANTS[name])
-        if name in _PY_KEYWORDS:
-            raise self.fail(f"{name!r} is not allowed in an expression", t)
-        if name.startswith("_"):
-            raise self.fail(f"name {name!r} is not allowed", t)
-        from difflib import get_close_matches
-
-        if is_call:
-            close = get_close_matches(name, list(FUNCTIONS), n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise self.fail(
-                f"unknown function {name!r}{hint} (known: {', '.join(FUNCTIONS)})",
-                t,
-            )
-        known = [self.variable, *CONSTANTS, *FUNCTIONS]
-        close = get_close_matches(name, known, n=1, cutoff=0.6)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise self.fail(
-            f"unknown name {name!r}{hint} (an expression may use {self.variable}, pi and "
-            "the functions " + ", ".join(FUNCTIONS) + ")",
-            t,
-        )
-
-    def call(self, name_tok: Token) -> Node:
-        name = name_tok.text
-        self.take()  # "("
-        self.enter()
-        args: list[Node] = []
-        try:
-            if self.tok.kind == "rpar":
-                raise self.fail(f"{name}() needs an argument", self.tok)
-            while True:
-                args.append(self.expr())
-                if self.tok.kind == "comma":
-                    self.take()
-                    continue
-                if self.tok.kind == "rpar":
-                    self.take()
-                    break
-                raise self.fail(f"missing ')' or ',' in the call of {name}", self.tok)
-        finally:
-            self.depth -= 1
-        lo, hi = FUNCTIONS[name]
-        if not (lo <= len(args) <= hi):
-            want = str(lo) if lo == hi else f"{lo} to {hi}"
-            raise self.fail(f"{name} takes {want} argument(s), got {len(args)}", name_tok)
-        if name in ("min", "max"):
-            return _fold_minmax(name, tuple(args), name_tok.pos)
-        return call(name, tuple(args), name_tok.pos)
-
-
-# --------------------------------------------------------------------------- derivative
-
-
-def derivative(node: Node, memo: dict[Node, Node] | None = None) -> Node:
-    """d node / d s, simplified (constant folding and identities)."""
-    memo = {} if memo is None else memo
-    got = memo.get(node)
-    if got is not None:
-        return got
-    d = _derivative(node, memo)
-    memo[node] = d
-    return d
-
-
-def _derivative(n: Node, memo: dict[Node, Node]) -> Node:
-    D = lambda x: derivative(x, memo)  # noqa: E731
-    op = n.op
-    if op == "num":
-        return ZERO
-    if op == "var":
-        return ONE
-    if op == "neg":
-        return neg(D(n.args[0]))
-    if op in ("add", "sub"):
-        a, b = n.args
-        return add(D(a), D(b)) if op == "add" else sub(D(a), D(b))
-    if op == "mul":
-        a, b = n.args
-        return add(mul(D(a), b), mul(a, D(b)))
-    if op == "div":
-        a, b = n.args
-        return sub(div(D(a), b), div(mul(a, D(b)), mul(b, b)))
-    if op == "pow":
-        a, b = n.args
-        if b.is_const:
-            c = float(b.value)  # type: ignore[arg-type]
-            return mul(mul(b, power(a, num(c - 1.0))), D(a))
-        da, db = D(a), D(b)
-        return mul(n, add(mul(db, call("log", (a,))), div(mul(b, da), a)))
-    if op == "le":
-        a, b, x, y = n.args
-        return select_le(a, b, D(x), D(y))
-    if op == "call":
-        name = str(n.value)
-        if name == "atan2":
-            y, x = n.args
-            return div(sub(mul(x, D(y)), mul(y, D(x))), add(mul(x, x), mul(y, y)))
-        if name in ("min", "max"):
-            a, b = n.args
-            if name == "min":
-                return select_le(a, b, D(a), D(b))
-            return select_le(a, b, D(b), D(a))
-        (u,) = n.args
-        du = D(u)
-        if du == ZERO:
-            return ZERO
-        if name == "sin":
-            outer = call("cos", (u,))
-        elif name == "cos":
-            outer = neg(call("sin", (u,)))
-        elif name == "tan":
-            t = call("tan", (u,))
-            outer = add(ONE, mul(t, t))
-        elif name == "asin":
-            outer = div(ONE, call("sqrt", (sub(ONE, mul(u, u)),)))
-        elif name == "acos":
-            outer = neg(div(ONE, call("sqrt", (sub(ONE, mul(u, u)),))))
-        elif name == "atan":
-            outer = div(ONE, add(ONE, mul(u, u)))
-        elif name == "sqrt":
-            outer = div(ONE, mul(TWO, n))
-        elif name == "exp":
-            outer = n
-        elif name == "log":
-            outer = div(ONE, u)
-        elif name == "abs":
-            outer = call("sign", (u,))
-        elif name == "sign":
-            return ZERO
-        else:  # pragma: no cover - every function of FUNCTIONS is handled above
-            raise ExpressionError(f"no derivative rule for {name}")
-        return mul(outer, du)
-    raise ExpressionError(f"no derivative rule for node {op}")  # pragma: no cover
-
-
-# --------------------------------------------------------------------------- evaluation
-
-
-def evaluate(node: Node, s: np.ndarray | float) -> np.ndarray:
-    """The value of ``node`` at s (a numpy array, or a float broadcast to one)."""
-    s_arr = np.asarray(s, dtype=float)
-    memo: dict[Node, np.ndarray] = {}
-    with np.errstate(all="ignore"):
-        out = _eval(node, s_arr, memo)
-    return np.broadcast_to(out, s_arr.shape).astype(float, copy=True)
-
-
-def _eval(n: Node, s: np.ndarray, memo: dict[Node, np.ndarray]) -> np.ndarray:
-    got = memo.get(n)
-    if got is not None:
-        return got
-    # Iterative post-order, so that long chains (1+1+1+...) do not hit Python's recursion limit.
-    stack: list[tuple[Node, bool]] = [(n, False)]
-    while stack:
-        node, ready = stack.pop()
-        if node in memo:
-            continue
-        if not ready:
-            stack.append((node, True))
-            stack.extend((a, False) for a in node.args if a not in memo)
-            continue
-        memo[node] = _apply(node, [memo[a] for a in node.args], s)
-    return memo[n]
-
-
-def _apply(n: Node, v: list[np.ndarray], s: np.ndarray) -> np.ndarray:
-    op = n.op
-    if op == "num":
-        return np.asarray(n.value, dtype=float)
-    if op == "var":
-        return s
-    if op == "neg":
-        return -v[0]
-    if op == "add":
-        return v[0] + v[1]
-    if op == "sub":
-        return v[0] - v[1]
-    if op == "mul":
-        return v[0] * v[1]
-    if op == "div":
-        return v[0] / v[1]
-    if op == "pow":
-        return np.power(v[0], v[1])
-    if op == "le":
-        return np.where(v[0] <= v[1], v[2], v[3])
-    if op == "call":
-        return _UFUNCS[str(n.value)](*v)
-    raise ExpressionError(f"cannot evaluate node {op}")  # pragma: no cover
-
-
-def first_nonfinite(node: Node, s: np.ndarray) -> tuple[int, float, str] | None:
-    """Where ``node`` first stops being finite: (source position, s, reason).
-
-    The culprit is the innermost operation that gives a non-finite value from finite inputs,
-    e.g. ``sqrt`` of a negative number; the reason reads ``": sqrt(...) is undefined there"``.
-    None if the value is finite at every s.
-    """
-    memo: dict[Node, np.ndarray] = {}
-    with np.errstate(all="ignore"):
-        _eval(node, s, memo)
-    best: tuple[int, float, str] | None = None
-    for n, val in memo.items():
-        arr = np.broadcast_to(val, s.shape)
-        bad = ~np.isfinite(arr)
-        if n.args:
-            inputs_ok = np.ones_like(bad)
-            for a in n.args:
-                inputs_ok &= np.isfinite(np.broadcast_to(memo[a], s.shape))
-            bad &= inputs_ok
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            if best is None or s[i] < best[1]:
-                best = (max(n.pos, 0), float(s[i]), _reason(n))
-    return best
-
-
-def _reason(n: Node) -> str:
-    if n.op == "call":
-        return f": {n.value}(...) is undefined there"
-    if n.op == "div":
-        return ": a division by zero"
-    if n.op == "pow":
-        return ": the power is undefined or overflows there"
-    return ": it overflows there"
-
-
-def to_text(n: Node) -> str:
-    """The node as text in the same grammar (fully parenthesised where it matters)."""
-    op = n.op
-    if op == "num":
-        v = float(n.value)  # type: ignore[arg-type]
-        return repr(v) if v != int(v) or abs(v) > 1e15 else str(int(v))
-    if op == "var":
-        return str(n.value)
-    if op == "neg":
-        return f"-({to_text(n.args[0])})"
-    sym = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "^"}
-    if op in sym:
-        return f"({to_text(n.args[0])} {sym[op]} {to_text(n.args[1])})"
-    if op == "le":
-        a, b, x, y = (to_text(q) for q in n.args)
-        return f"[{a} <= {b} ? {x} : {y}]"
-    return f"{n.value}({', '.join(to_text(a) for a in n.args)})"
+    toks = scan(text)
+    _check(toks, text, variable)
+    src = _Source(toks, text)
+    try:
+        tree = ast.parse(src.python, mode="eval")
+    except (SyntaxError, RecursionError, MemoryError):
+        raise src.fail("expression is nested too deeply", 0) from None
+    return _build(tree, src, variable)
 
 
 # --------------------------------------------------------------------------- public API
@@ -794,71 +523,17 @@ class Expression:
         return fn
 
 
-Program = list[tuple[str, tuple[int, ...], float | str]]
-
-
-def compile_program(roots: Sequence[Node]) -> tuple[Program, list[int]]:
-    """The unique nodes of ``roots`` in evaluation order, arguments as indices."""
-    index: dict[Node, int] = {}
-    program: Program = []
-    for root in roots:
-        stack: list[tuple[Node, bool]] = [(root, False)]
-        while stack:
-            node, ready = stack.pop()
-            if node in index:
-                continue
-            if not ready:
-                stack.append((node, True))
-                stack.extend((a, False) for a in node.args if a not in index)
-                continue
-            index[node] = len(program)
-            program.append((node.op, tuple(index[a] for a in node.args), node.value))
-    return program, [index[r] for r in roots]
-
-
-def run_program(program: Program, s: np.ndarray) -> list[np.ndarray]:
-    """Evaluate a compiled program at s (numpy's warnings off: non-finite values stay)."""
-    vals: list[np.ndarray] = []
-    append = vals.append
-    with np.errstate(all="ignore"):
-        for op, args, value in program:
-            if op == "num":
-                append(np.float64(value))
-            elif op == "var":
-                append(s)
-            elif op == "add":
-                append(vals[args[0]] + vals[args[1]])
-            elif op == "sub":
-                append(vals[args[0]] - vals[args[1]])
-            elif op == "mul":
-                append(vals[args[0]] * vals[args[1]])
-            elif op == "div":
-                append(vals[args[0]] / vals[args[1]])
-            elif op == "neg":
-                append(-vals[args[0]])
-            elif op == "pow":
-                append(np.power(vals[args[0]], vals[args[1]]))
-            elif op == "call":
-                append(_UFUNCS[str(value)](*(vals[a] for a in args)))
-            elif op == "le":
-                a, b, x, y = (vals[i] for i in args)
-                append(np.where(a <= b, x, y))
-            else:  # pragma: no cover
-                raise ExpressionError(f"cannot evaluate node {op}")
-    return vals
-
-
 def parse(text: str, variable: str = "s") -> Expression:
     """Parse ``text``; raise :class:`ExpressionError` with the offending token's position."""
     if not isinstance(text, str):
         raise ExpressionError("an expression must be text")
-    return Expression(text, _Parser(text, variable).parse(), variable)
+    return Expression(text, _read(text, variable), variable)
 
 
 def parse_constant(text: str) -> float:
     """A constant expression such as ``2*pi`` (the variable is not allowed)."""
-    root = _Parser(text, "s").parse()
+    root = _read(text, "s")
     if not root.is_const:
-        pos = next((t.pos for t in tokenize(text) if t.kind == "name" and t.text == "s"), 0)
+        pos = next((t.pos for t in scan(text) if t.kind == "name" and t.text == "s"), 0)
         raise ExpressionError("a constant was expected here, not an expression in s", pos, text)
     return float(root.value)  # type: ignore[arg-type]
