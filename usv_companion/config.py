@@ -19,7 +19,8 @@ from typing import Any
 
 from .errors import ConfigError
 from .mavlink.setpoints import OUTPUT_MODES
-from .yamlsrc import Map, Node, Scalar, did_you_mean, error_at, load_located_file, unknown_keys
+from .mission.readers import Reader
+from .yamlsrc import Map, Node, Scalar, did_you_mean, load_located_file, unknown_keys
 
 MIN_RATE_HZ = 1.0  # slowest control loop (Hz)
 MAX_RATE_HZ = 400.0  # fastest control loop (Hz)
@@ -136,18 +137,16 @@ def _coerce(key: str, value: Any) -> Any:
 
 
 def _signing_from_node(node: Node, file: str) -> SigningSettings:
+    reader = Reader(file, ConfigError, fail_fast=True)
     if not isinstance(node, Map):
-        raise error_at(node, "'signing' must be a mapping with key_file", ConfigError, file)
+        raise reader.fail(node, "'signing' must be a mapping with key_file")
     for key in unknown_keys(node, SIGNING_KEYS):
-        raise error_at(
-            key,
-            f"unknown key {key.value!r} in 'signing'" + did_you_mean(key.value, SIGNING_KEYS),
-            ConfigError,
-            file,
+        raise reader.fail(
+            key, f"unknown key {key.value!r} in 'signing'" + did_you_mean(key.value, SIGNING_KEYS)
         )
     key_node = node.get("key_file")
     if key_node is None:
-        raise error_at(node, "'signing' needs key_file", ConfigError, file)
+        raise reader.fail(node, "'signing' needs key_file")
     values: dict[str, Any] = {}
     for name, check in (
         ("key_file", _text),
@@ -160,7 +159,7 @@ def _signing_from_node(node: Node, file: str) -> SigningSettings:
         value = sub.to_plain()
         problem = check(value)
         if problem:
-            raise error_at(sub, f"signing.{name} {problem}", ConfigError, file)
+            raise reader.fail(sub, f"signing.{name} {problem}")
         values[name] = int(value) if name == "link_id" else value
     return SigningSettings(**values)
 
@@ -174,16 +173,14 @@ def load_config_file(path: str) -> dict[str, Any]:
         ``FILE:LINE:COL: message`` for the first problem found.
     """
     root = load_located_file(path, error=ConfigError, allow_empty=True)
+    reader = Reader(path, ConfigError, fail_fast=True)
     if root is None:
         return {}
     if not isinstance(root, Map):
-        raise error_at(root, "a config file must be a mapping of settings", ConfigError, path)
+        raise reader.fail(root, "a config file must be a mapping of settings")
     for key in unknown_keys(root, FILE_KEYS):
-        raise error_at(
-            key,
-            f"unknown setting {key.value!r}" + did_you_mean(key.value, FILE_KEYS),
-            ConfigError,
-            path,
+        raise reader.fail(
+            key, f"unknown setting {key.value!r}" + did_you_mean(key.value, FILE_KEYS)
         )
     out: dict[str, Any] = {}
     for key_node, value_node in root.items():
@@ -196,7 +193,7 @@ def load_config_file(path: str) -> dict[str, Any]:
         value = value_node.to_plain()
         problem = check_value(key, value)
         if problem:
-            raise error_at(value_node, f"{key} {problem}", ConfigError, path)
+            raise reader.fail(value_node, f"{key} {problem}")
         out[key] = _coerce(key, value)
     return out
 

@@ -15,8 +15,9 @@ import re
 from pathlib import Path as FsPath
 
 from .errors import VesselError
+from .mission.readers import Reader
 from .vessel import PROFILES, VesselModel, get_profile, vessel_from_mapping
-from .yamlsrc import Map, error_at, load_located_file
+from .yamlsrc import Map, load_located_file
 
 _FIELD_IN_MESSAGE = re.compile(r"field '([A-Za-z0-9_]+)'")
 
@@ -29,8 +30,9 @@ def load_vessel(name_or_file: str) -> VesselModel:
     if not p.is_file():
         return get_profile(name_or_file)  # raises the "unknown vessel" message
     root = load_located_file(p, error=VesselError)
+    reader = Reader(str(p), VesselError, fail_fast=True)
     if not isinstance(root, Map):
-        raise error_at(root, "a vessel file must be a mapping of fields", VesselError, str(p))
+        raise reader.fail(root, "a vessel file must be a mapping of fields")
     data = root.to_plain()
     try:
         return vessel_from_mapping(data, name=str(data.get("name", p.stem)))
@@ -40,4 +42,4 @@ def load_vessel(name_or_file: str) -> VesselModel:
         if m:
             node = root.get(m.group(1)) if m.group(1) in root else None
             node = node or root.key_node(m.group(1))
-        raise error_at(node or root, exc.message, VesselError, str(p)) from None
+        raise reader.fail(node or root, exc.message) from None

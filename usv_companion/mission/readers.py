@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path as FsPath
 
 from ..errors import MissionError, SourceError
-from ..yamlsrc import Map, Mark, Node, Scalar, Seq, describe, did_you_mean
+from ..yamlsrc import Map, Mark, Node, Scalar, Seq, describe, did_you_mean, error_at
 from .geodesy import LocalFrame
 
 # Limits beyond which a value is a typo, not a mission.
@@ -56,6 +56,10 @@ class Reader:
         self.error = error
         self.fail_fast = fail_fast
         self.errors: list[SourceError] = []
+
+    def fail(self, where: Node | Mark | None, message: str) -> SourceError:
+        """The located error for ``message`` at ``where``, for the caller to raise."""
+        return error_at(where, message, self.error, self.file)
 
     def err(self, where: Node | Mark | None, message: str, col_offset: int = 0) -> None:
         """Report ``message`` at ``where`` (raised at once when the reader is ``fail_fast``)."""
