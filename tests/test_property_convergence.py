@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -78,16 +79,19 @@ def test_random_starts_converge_without_nan(path, start: VesselState, speed: flo
     assert abs(r["u"][-1] - speed) < 0.01
 
 
-def test_slow_start_with_sway_needs_a_faster_controller() -> None:
-    """The boundary of the set above, measured: from rest with 0.16 m/s of sway the paper's
-    unbounded hull diverges under a 50 Hz zero-order hold but converges at 200 Hz."""
+@pytest.mark.parametrize("v0", [0.15625, 0.3, -0.3])
+def test_slow_start_with_sway_converges_at_50_hz_with_the_low_speed_blend(v0: float) -> None:
+    """From rest with sway the paper's unbounded hull used to diverge under a 50 Hz zero-order
+    hold (beta turned ~1 rad per period while u_dot = 45 m/s^2) and converge only at 200 Hz.
+    With the course blended in from the heading between U_MIN and U_COURSE (backstepping.py)
+    it converges at both rates."""
     path = Line((-100.0, 0.0), (700.0, 0.0))
-    start = VesselState(0.0, 0.0, 0.0, 0.0, 0.15625, 0.0)
+    start = VesselState(0.0, 0.0, 0.0, 0.0, v0, 0.0)
     mission = mission_on(path, start, speed=4.0, s0=None)
-    fast = simulate(mission, CYBERSHIP2_PAPER, config=SimConfig(duration=30.0, control_dt=0.005))
-    assert abs(fast["y_e"][-1]) < 1e-6
-    slow = simulate(mission, CYBERSHIP2_PAPER, config=SimConfig(duration=30.0, control_dt=0.02))
-    assert not (np.all(np.isfinite(slow["y_e"])) and abs(slow["y_e"][-1]) < 1e-3)
+    for dt in (0.005, 0.02):
+        run = simulate(mission, CYBERSHIP2_PAPER, config=SimConfig(duration=30.0, control_dt=dt))
+        assert np.all(np.isfinite(run["y_e"])), dt
+        assert abs(run["y_e"][-1]) < 1e-6, dt
 
 
 @settings(max_examples=10, deadline=None, derandomize=True)

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple
 
 from .backstepping import U_MIN, BacksteppingGains, drift_angle, surge_law, yaw_law
 from .current_observer import current_body
-from .frenet import error_accelerations, error_rates, serret_frenet_errors
+from .frenet import BodyMotion, error_accelerations, error_rates, serret_frenet_errors
 from .guidance import (
     LookAhead,
     guidance_states,
@@ -131,12 +131,13 @@ def control_law(
     zero = 0.0 * U
     s_dot = ops.where(moving, U * los.h, zero)
     # 5. rates (4)
-    d = error_rates(e, U, geo.K, s_dot, r, drift.beta_dot, ops)
-    x_e_dot, y_e_dot, phi_e_dot = d
+    motion = BodyMotion(u, v, u_dot, drift.v_dot)
+    d = error_rates(e, drift.beta, motion, r, geo.K, s_dot, ops)
+    x_e_dot, y_e_dot, chi_dot = d
     phi_los_dot, h_dot, num1 = los_rates(guidance, los, y_e, x_e, x_e_dot, y_e_dot, ops)
     s_ddot = ops.where(moving, drift.U_dot * los.h + U * h_dot, zero)
     # 6. accelerations
-    x_e_ddot, y_e_ddot = error_accelerations(e, d, U, drift.U_dot, geo, s_dot, s_ddot, ops)
+    x_e_ddot, y_e_ddot = error_accelerations(e, d, drift.beta, motion, geo, s_dot, s_ddot, ops)
     phi_los_ddot = los_acceleration(los, y_e, x_e_dot, y_e_dot, x_e_ddot, y_e_ddot, num1)
     phi_sf_ddot = geo.dK * s_dot * s_dot + geo.K * s_ddot
     phi_los = los.phi_los
@@ -155,16 +156,29 @@ def control_law(
             ops,
         )
         phi_los, phi_los_dot, phi_los_ddot, z_dot = g
-    # 7. yaw law (10, corrected)
+    # 7. yaw law (10, corrected), on the heading relative to the path chi = phi_e - beta plus
+    # the blended drift angle w(U) beta (backstepping: the course above U_COURSE)
+    chi = phi_e - drift.beta
     if getattr(guidance, "reference", "course") == "heading":
-        theta2 = ops.wrap(phi_e - drift.beta - phi_los)
-        theta3 = phi_e_dot - drift.beta_dot - phi_los_dot
+        theta2 = ops.wrap(chi - phi_los)
+        theta3 = chi_dot - phi_los_dot
         drift = drift._replace(A=zero, B=zero)
     else:
-        theta2 = ops.wrap(phi_e - phi_los)
-        theta3 = phi_e_dot - phi_los_dot
+        theta2 = ops.wrap(chi + drift.beta_s - phi_los)
+        theta3 = chi_dot + drift.beta_s_dot - phi_los_dot
     tau_r_cmd, r_dot_cmd = yaw_law(
-        vessel, u_w, v_w, r, theta2, theta3, drift, phi_sf_ddot, phi_los_ddot, gains.k2, gains.k3
+        vessel,
+        u_w,
+        v_w,
+        r,
+        theta2,
+        theta3,
+        drift,
+        phi_sf_ddot,
+        phi_los_ddot,
+        gains.k2,
+        gains.k3,
+        ops,
     )
     # 8. saturation
     tau_u, tau_r = saturate(vessel, tau_u_cmd, tau_r_cmd, ops)

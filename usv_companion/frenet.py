@@ -14,6 +14,10 @@ and the second derivatives of x_e and y_e, which the corrected yaw law (10) need
     y_e_ddot = -K' s_dot^2 x_e - K s_ddot x_e - K s_dot x_e_dot
                + U_dot sin(phi_e) + U cos(phi_e) phi_e_dot
 
+computed in body components, which hold at any speed (U cos(phi_e) = u cos(chi) - v sin(chi)
+with chi = psi - phi_sf, and its rate (u_dot - v chi_dot) cos(chi) - (v_dot + u chi_dot)
+sin(chi), chi_dot = r - K s_dot; likewise for the sine)
+
 with K' = dK/ds. Positive y_e is to the right of the path (east of a north-going path).
 
 All functions take an ``ops`` namespace (:mod:`usv_companion.ops`) so that they run on floats
@@ -29,6 +33,7 @@ from .paths import PathSample
 
 __all__ = [
     "ArrayOps",
+    "BodyMotion",
     "ErrorRates",
     "PathErrors",
     "ScalarOps",
@@ -47,11 +52,20 @@ class PathErrors(NamedTuple):
 
 
 class ErrorRates(NamedTuple):
-    """Their time derivatives, eq. (4)."""
+    """Their time derivatives, eq. (4), and the rate of the heading relative to the path."""
 
     x_e_dot: Any  # m/s
     y_e_dot: Any  # m/s
-    phi_e_dot: Any  # rad/s
+    chi_dot: Any  # rad/s, d/dt (psi - phi_sf) = r - K s_dot
+
+
+class BodyMotion(NamedTuple):
+    """Body velocity over ground and its rate: what the kinematics of eq. (4) need."""
+
+    u: Any  # m/s
+    v: Any  # m/s
+    u_dot: Any  # m/s^2
+    v_dot: Any  # m/s^2
 
 
 def serret_frenet_errors(
@@ -66,31 +80,41 @@ def serret_frenet_errors(
 
 
 def error_rates(
-    e: PathErrors, U: Any, K: Any, s_dot: Any, r: Any, beta_dot: Any, ops: Ops = ScalarOps
+    e: PathErrors, beta: Any, m: BodyMotion, r: Any, K: Any, s_dot: Any, ops: Ops = ScalarOps
 ) -> ErrorRates:
-    """(x_e_dot, y_e_dot, phi_e_dot) of eq. (4)."""
+    """(x_e_dot, y_e_dot, chi_dot) of eq. (4).
+
+    U cos(phi_e) and U sin(phi_e) are written as the ground velocity's components along and
+    across the path, u cos(chi) - v sin(chi) and u sin(chi) + v cos(chi) with
+    chi = psi - phi_sf = phi_e - beta: the same for any U > 0, and exact and smooth at U = 0,
+    where the drift angle is undefined.
+    """
+    chi = e.phi_e - beta
+    c, sn = ops.cos(chi), ops.sin(chi)
     return ErrorRates(
-        K * s_dot * e.y_e - s_dot + U * ops.cos(e.phi_e),
-        -K * s_dot * e.x_e + U * ops.sin(e.phi_e),
-        r + beta_dot - K * s_dot,
+        K * s_dot * e.y_e - s_dot + m.u * c - m.v * sn,
+        -K * s_dot * e.x_e + m.u * sn + m.v * c,
+        r - K * s_dot,
     )
 
 
 def error_accelerations(
     e: PathErrors,
     d: ErrorRates,
-    U: Any,
-    U_dot: Any,
+    beta: Any,
+    m: BodyMotion,
     geo: PathSample,
     s_dot: Any,
     s_ddot: Any,
     ops: Ops = ScalarOps,
 ) -> tuple[Any, Any]:
     """(x_e_ddot, y_e_ddot): eq. (4) differentiated once more (see the module docstring)."""
-    c = ops.cos(e.phi_e)
-    sn = ops.sin(e.phi_e)
+    chi = e.phi_e - beta
+    c, sn = ops.cos(chi), ops.sin(chi)
     K = geo.K
     k_sd2 = geo.dK * s_dot * s_dot + K * s_ddot  # d/dt (K s_dot)
-    x_e_ddot = k_sd2 * e.y_e + K * s_dot * d.y_e_dot - s_ddot + U_dot * c - U * sn * d.phi_e_dot
-    y_e_ddot = -k_sd2 * e.x_e - K * s_dot * d.x_e_dot + U_dot * sn + U * c * d.phi_e_dot
+    a = m.u_dot - m.v * d.chi_dot
+    b = m.v_dot + m.u * d.chi_dot
+    x_e_ddot = k_sd2 * e.y_e + K * s_dot * d.y_e_dot - s_ddot + a * c - b * sn
+    y_e_ddot = -k_sd2 * e.x_e - K * s_dot * d.x_e_dot + a * sn + b * c
     return x_e_ddot, y_e_ddot

@@ -29,11 +29,13 @@ class ScalarOps:
 
     @staticmethod
     def maximum(a: float, b: float) -> float:
-        return a if a > b else b
+        """max(a, b), NaN propagating as numpy's (``max`` would turn a NaN into a limit)."""
+        return a if a > b or a != a else b
 
     @staticmethod
     def minimum(a: float, b: float) -> float:
-        return a if a < b else b
+        """min(a, b), NaN propagating as numpy's."""
+        return a if a < b or a != a else b
 
     @staticmethod
     def wrap(angle: float) -> float:
