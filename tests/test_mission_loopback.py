@@ -1,9 +1,11 @@
 """The mission protocol over real UDP on 127.0.0.1 against usv-sitl's mission server:
 YAML -> upload -> download -> YAML; through a QGC WPL file with the CLI; MAVProxy as the
-uploader; 20 % datagram loss; and vehicles that never answer."""
+uploader; 20 % datagram loss; and vehicles that never answer. Our side is always the asyncio
+Link of :mod:`usv_companion.mission.exchange` (the daemon's own stack)."""
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import os
 import socket
@@ -20,10 +22,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from tests.support.net import LOOPBACK, free_udp_port
-from tests.support.sitl_proc import mavlink_listener, run_sitl
+from tests.support.sitl_proc import run_sitl
 from usv_companion.cli import main
 from usv_companion.errors import ProtocolError
-from usv_companion.mission import protocol
+from usv_companion.mission import exchange
+from usv_companion.mission.exchange import LinkOptions, open_vehicle
 from usv_companion.mission.items import document_to_yaml, items_to_document, mission_to_items
 from usv_companion.mission.loader import load_mission
 from usv_companion.mission.qgc import read_wpl
@@ -36,6 +39,19 @@ SHIPPED = sorted(p.name for p in (ROOT / "missions").glob("*.yaml"))
 
 def origin_arg(mission) -> str:
     return f"{mission.origin[0]},{mission.origin[1]}"
+
+
+def upload_then_download(url: str, items, timeout_s: float = 0.5, retries: int = 8):
+    """Both transfers on one link, as a ground station does: (upload Transfer, items)."""
+
+    async def go():
+        async with open_vehicle(
+            url, heartbeat_timeout_s=10.0, timeout_s=timeout_s, retries=retries
+        ) as v:
+            up = await v.exchange.upload(items)
+            return up, await v.exchange.download()
+
+    return asyncio.run(go())
 
 
 def comparable(items):
@@ -62,14 +78,13 @@ def comparable(items):
 def test_yaml_upload_download_yaml_round_trip(name):
     m = load_mission(ROOT / "missions" / name)
     plan = mission_to_items(m)
-    with mavlink_listener() as (conn, port), run_sitl("--origin", origin_arg(m), outs=[port]):
-        vehicle = protocol.wait_for_vehicle(conn, f"udpin:{LOOPBACK}:{port}", 10.0)
-        up = protocol.upload(vehicle, plan.items, timeout_s=0.5)
-        down = protocol.download(vehicle, timeout_s=0.5)
-    assert up.resends == 0 and len(down.items) == len(plan.items)
-    assert comparable(down.items) == comparable(plan.items)
+    port = free_udp_port()  # our Link binds it (udpin)
+    with run_sitl("--origin", origin_arg(m), outs=[port]):
+        up, down = upload_then_download(f"udpin:{LOOPBACK}:{port}", plan.items)
+    assert up.resends == 0 and len(down) == len(plan.items)
+    assert comparable(down) == comparable(plan.items)
     sent = document_to_yaml(items_to_document(plan.items, m.name))
-    got = document_to_yaml(items_to_document(down.items, m.name))
+    got = document_to_yaml(items_to_document(down, m.name))
     assert got == sent
     back = load_mission(ROOT / "missions" / name)  # the file itself is untouched
     assert back.path.length == m.path.length
@@ -89,7 +104,8 @@ def test_upload_and_download_through_qgc_wpl_files_with_the_cli(tmp_path, capsys
         assert main(["mission", "upload", str(wpl), "--connect", url, "-v"]) == 0
         out = capsys.readouterr().out
         assert main(["mission", "download", "--connect", url, "--out", str(got_wpl)]) == 0
-        assert main(["mission", "download", "--connect", url, "--out", str(got_yaml)]) == 0
+        bare = f"{LOOPBACK}:{port}"  # HOST:PORT is udpin, as for pymavlink and for `run`
+        assert main(["mission", "download", "--connect", bare, "--out", str(got_yaml)]) == 0
     assert "-> MISSION_COUNT count=35" in out
     assert "<- MISSION_ACK MAV_MISSION_ACCEPTED" in out
     assert "uploaded 35 items in" in out
@@ -105,10 +121,8 @@ def test_mavproxy_uploads_a_wpl_file_that_we_download_intact(tmp_path):
     wpl = tmp_path / "survey.waypoints"
     assert main(["mission", "convert", str(src), str(wpl)]) == 0
     mp_port = free_udp_port()  # MAVProxy binds it (udpin)
-    with (
-        mavlink_listener() as (conn, port),
-        run_sitl("--origin", "63.4389,10.399", outs=[port, mp_port]),
-    ):
+    port = free_udp_port()  # and our Link this one
+    with run_sitl("--origin", "63.4389,10.399", outs=[port, mp_port]):
         lines: list[str] = []
         cond = threading.Condition()
         proc = subprocess.Popen(
@@ -161,8 +175,9 @@ def test_mavproxy_uploads_a_wpl_file_that_we_download_intact(tmp_path):
                 proc.kill()
                 proc.wait(timeout=5.0)
             reader.join(timeout=2.0)
-        vehicle = protocol.wait_for_vehicle(conn, "listener", 10.0)
-        down = protocol.download(vehicle, timeout_s=0.5)
+        down = exchange.download_mission(
+            f"udpin:{LOOPBACK}:{port}", LinkOptions(heartbeat_timeout_s=10.0, timeout_s=0.5)
+        )
     assert any(f"Sent all {len(plan.items)} waypoints" in ln for ln in lines)
     got, want = comparable(down.items), comparable(plan.items)
     assert [g[:7] for g in got] == [w[:7] for w in want]
@@ -174,15 +189,13 @@ def test_mavproxy_uploads_a_wpl_file_that_we_download_intact(tmp_path):
 def test_upload_completes_with_20_percent_of_datagrams_dropped():
     m = load_mission(ROOT / "missions" / "lawnmower-survey.yaml")
     plan = mission_to_items(m)
-    with (
-        mavlink_listener() as (conn, port),
-        run_sitl("--origin", origin_arg(m), "--drop-rate", "0.2", outs=[port], seed=7),
-    ):
-        vehicle = protocol.wait_for_vehicle(conn, "listener", 10.0)
-        up = protocol.upload(vehicle, plan.items, timeout_s=0.3, retries=12)
-        down = protocol.download(vehicle, timeout_s=0.3, retries=12)
+    port = free_udp_port()
+    with run_sitl("--origin", origin_arg(m), "--drop-rate", "0.2", outs=[port], seed=7):
+        up, down = upload_then_download(
+            f"udpin:{LOOPBACK}:{port}", plan.items, timeout_s=0.3, retries=12
+        )
     assert up.resends > 0  # the loss was real and the retries repaired it
-    assert comparable(down.items) == comparable(plan.items)
+    assert comparable(down) == comparable(plan.items)
 
 
 @contextlib.contextmanager
@@ -212,17 +225,18 @@ def heartbeat_only_vehicle(port: int):
 
 def test_a_vehicle_that_never_answers_the_mission_protocol_times_out_clearly():
     items = mission_to_items(load_mission(ROOT / "missions" / "paper-case2-line.yaml")).items
-    with mavlink_listener() as (conn, port), heartbeat_only_vehicle(port):
-        vehicle = protocol.wait_for_vehicle(conn, "listener", 5.0)
+    port = free_udp_port()
+    opts = LinkOptions(heartbeat_timeout_s=5.0, timeout_s=0.25, retries=3)
+    with heartbeat_only_vehicle(port):
         start = time.monotonic()
         with pytest.raises(ProtocolError) as info:
-            protocol.upload(vehicle, items, timeout_s=0.25, retries=3)
+            exchange.upload_mission(f"udpin:{LOOPBACK}:{port}", items, opts)
         elapsed = time.monotonic() - start
     assert str(info.value) == (
         "timeout: no MISSION_REQUEST for item 0 after MISSION_COUNT (no answer after 4 tries, "
         "0.25 s apart)"
     )
-    assert elapsed < 3.0  # bounded: (retries + 1) x timeout, plus scheduling
+    assert elapsed < 3.0  # bounded: a heartbeat (0.2 s), (retries + 1) x timeout, scheduling
 
 
 def test_no_vehicle_at_all_is_a_clear_timeout_from_the_cli(capsys):
@@ -255,13 +269,12 @@ def test_fetch_vehicle_mission_gives_a_mission_for_run_mission_vehicle():
     m = load_mission(ROOT / "missions" / "figure-eight.yaml")
     plan = mission_to_items(m)
     fetch_port = free_udp_port()  # fetch_vehicle_mission opens its own link (udpin)
-    with (
-        mavlink_listener() as (conn, port),
-        run_sitl("--origin", origin_arg(m), outs=[port, fetch_port]),
-    ):
-        vehicle = protocol.wait_for_vehicle(conn, "listener", 10.0)
-        protocol.upload(vehicle, plan.items, timeout_s=0.5)
-        got = protocol.fetch_vehicle_mission(f"udpin:{LOOPBACK}:{fetch_port}", template=m)
+    port = free_udp_port()
+    with run_sitl("--origin", origin_arg(m), outs=[port, fetch_port]):
+        exchange.upload_mission(
+            f"udpin:{LOOPBACK}:{port}", plan.items, LinkOptions(heartbeat_timeout_s=10.0)
+        )
+        got = exchange.fetch_vehicle_mission(f"udpin:{LOOPBACK}:{fetch_port}", template=m)
     assert got.end == "loop" and got.path.closed
     assert got.guidance == m.guidance and got.vessel == m.vessel
     assert got.path.length == pytest.approx(m.path.length, rel=0.005)

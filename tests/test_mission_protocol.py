@@ -4,6 +4,8 @@ with a fake clock, and hand-built answers for the edge cases."""
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import os
 import random
 from collections import deque
@@ -17,9 +19,12 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_server import MissionServer
+from usv_companion.clock import FakeClock, settle
+from usv_companion.errors import LinkError, ProtocolError
+from usv_companion.mission.exchange import MissionExchange
 from usv_companion.mission.items import MissionItem, mission_to_items
 from usv_companion.mission.loader import load_mission
-from usv_companion.mission.protocol import Downloader, Uploader, result_name
+from usv_companion.mission.protocol import Downloader, Transfer, Uploader, result_name
 
 ROOT = Path(__file__).resolve().parent.parent
 VEHICLE = (1, 1)
@@ -239,3 +244,187 @@ def test_progress_reaches_the_total():
     run(up, server())
     assert seen[-1] == (len(items) - 1, len(items))
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+# ---------------------------------------------------------------- MissionExchange on fake time
+
+
+class LossyPeer:
+    """The vehicle's MissionServer behind an in-memory link that drops a fraction of frames in
+    each direction; frames are delivered on the next pass of the event loop, never inside the
+    sender's call (as a socket would)."""
+
+    def __init__(self, clock: FakeClock, vehicle: MissionServer | None, drop: float, seed: int):
+        self.clock = clock
+        self.vehicle = vehicle
+        self.drop = drop
+        self.rng = random.Random(seed)
+        self.up, self.down = Wire(GCS), Wire(VEHICLE)
+        self.exchange: MissionExchange | None = None
+        self.sent: list[str] = []
+
+    def send(self, msg) -> None:
+        self.sent.append(msg.get_type())
+        if self.rng.random() < self.drop:
+            return
+        for m in self.up.carry(msg):
+            asyncio.get_running_loop().call_soon(self._at_vehicle, m)
+
+    def _at_vehicle(self, msg) -> None:
+        if self.vehicle is not None:
+            self.vehicle.handle(msg, self._reply, self.clock.now())
+
+    def _reply(self, msg) -> None:
+        if self.rng.random() < self.drop:
+            return
+        assert self.exchange is not None
+        for m in self.down.carry(msg):
+            asyncio.get_running_loop().call_soon(self.exchange.on_message, m)
+
+    def update(self) -> None:
+        if self.vehicle is not None:
+            self.vehicle.update(self.clock.now())
+
+
+def on_fake_time(work, drop=0.0, seed=0, vehicle=None, step=0.01, max_time=300.0, **kw):
+    """Run ``work(exchange)`` against a lossy peer on a FakeClock; (result or error, peer,
+    fake seconds it took)."""
+
+    async def main():
+        clock = FakeClock()
+        peer = LossyPeer(clock, vehicle, drop, seed)
+        ex = MissionExchange(peer.send, clock, VEHICLE, **kw)
+        peer.exchange = ex
+        t0 = clock.now()
+        task = asyncio.create_task(work(ex))
+        while not task.done() and clock.now() - t0 < max_time:
+            await clock.advance(step)
+            peer.update()
+        assert task.done(), "the transfer never finished"
+        exc = task.exception()
+        return (exc if exc is not None else task.result()), peer, clock.now() - t0
+
+    return asyncio.run(main())
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_exchange_uploads_and_downloads_through_20_percent_loss_on_fake_time(seed):
+    items = items_of("lawnmower-survey.yaml")
+    v = server()
+    got, _, _ = on_fake_time(lambda ex: ex.upload(items), 0.2, seed, v, timeout_s=0.5)
+    assert isinstance(got, Transfer), got
+    assert got.resends > 0  # the loss was real, the resends repaired it
+    assert [(i.command, i.x, i.y) for i in v.items] == [(i.command, i.x, i.y) for i in items[1:]]
+    down, _, _ = on_fake_time(lambda ex: ex.download(), 0.2, seed + 10, v, timeout_s=0.5)
+    assert isinstance(down, list), down
+    assert same_mission(items, down)
+
+
+def test_exchange_download_sets_last_transfer_and_acks():
+    items = items_of("paper-case2-line.yaml")
+    v = server()
+    on_fake_time(lambda ex: ex.upload(items), vehicle=v)
+
+    async def download_and_keep(ex):
+        got = await ex.download()
+        return got, ex.last_transfer
+
+    (got, last), peer, _ = on_fake_time(download_and_keep, vehicle=v)
+    assert last.items == got and last.resends == 0 and len(got) == len(items)
+    assert peer.sent[0] == "MISSION_REQUEST_LIST" and peer.sent[-1] == "MISSION_ACK"
+
+
+def test_exchange_times_out_by_name_after_exactly_retries_plus_one_timeouts():
+    items = items_of("paper-case2-line.yaml")
+    err, peer, t = on_fake_time(lambda ex: ex.upload(items), timeout_s=1.0, retries=4, step=0.25)
+    assert isinstance(err, ProtocolError)
+    assert str(err) == (
+        "timeout: no MISSION_REQUEST for item 0 after MISSION_COUNT (no answer after 5 tries, "
+        "1 s apart)"
+    )
+    assert peer.sent == ["MISSION_COUNT"] * 5
+    assert t == pytest.approx(5.0, abs=0.25)  # the fake clock: 5 x 1 s, to the step
+    err, peer, t = on_fake_time(lambda ex: ex.download(), timeout_s=0.5, retries=2, step=0.1)
+    assert str(err).startswith("timeout: no MISSION_COUNT after MISSION_REQUEST_LIST")
+    assert peer.sent == ["MISSION_REQUEST_LIST"] * 3 and t == pytest.approx(1.5, abs=0.1)
+
+
+def test_exchange_consumes_only_its_own_mission_messages():
+    async def main():
+        clock = FakeClock()
+        sent: list = []
+        ex = MissionExchange(sent.append, clock, VEHICLE)
+        hb = _from_vehicle(mavlink2.MAVLink_heartbeat_message(10, 3, 0, 0, 4, 3))
+        req0 = _from_vehicle(mavlink2.MAVLink_mission_request_int_message(255, 190, 0, 0))
+        assert not ex.on_message(req0)  # idle: nothing is ours
+        task = asyncio.create_task(ex.upload(items_of("paper-case2-line.yaml")))
+        await settle()
+        assert ex.busy and [m.get_type() for m in sent] == ["MISSION_COUNT"]
+        assert not ex.on_message(hb)
+        stranger = _from_vehicle(mavlink2.MAVLink_mission_ack_message(255, 190, 1, 0), (7, 1))
+        assert not ex.on_message(stranger)
+        fence = _from_vehicle(mavlink2.MAVLink_mission_request_int_message(255, 190, 0, 1))
+        assert not ex.on_message(fence)
+        assert ex.on_message(req0)
+        assert [m.get_type() for m in sent] == ["MISSION_COUNT", "MISSION_ITEM_INT"]
+        with pytest.raises(ProtocolError, match="already in progress"):
+            await ex.download()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        assert not ex.busy
+
+    asyncio.run(main())
+
+
+def test_a_send_that_fails_ends_the_transfer_with_a_link_error():
+    def broken(_msg) -> None:
+        raise LinkError("cannot send: the port is gone")
+
+    async def main():
+        ex = MissionExchange(broken, FakeClock(), VEHICLE)
+        with pytest.raises(LinkError, match="the port is gone"):
+            await ex.download()
+        assert not ex.busy
+
+    asyncio.run(main())
+
+
+def test_an_invalid_sequence_before_the_last_item_then_accepted_completes_the_upload():
+    """Seen on real UDP with 20 % loss: the request for the last item is lost, our resent
+    second-to-last gets INVALID_SEQUENCE, we send the last at once, and the vehicle accepts."""
+    items = items_of("paper-case2-line.yaml")
+    last = len(items) - 1
+    up = Uploader(*VEHICLE, items=items)
+    up.start(0.0)
+    for seq in range(last):
+        req = _from_vehicle(mavlink2.MAVLink_mission_request_int_message(255, 190, seq, 0))
+        up.handle(req, 0.1 * (seq + 1))
+    up.poll(10.0)  # the request for the last item was lost: item last - 1 goes again
+    late = _from_vehicle(mavlink2.MAVLink_mission_ack_message(255, 190, 13, 0))
+    out = up.handle(late, 10.1)
+    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_ITEM_INT", last)]
+    up.handle(_from_vehicle(mavlink2.MAVLink_mission_ack_message(255, 190, 0, 0)), 10.2)
+    assert up.done and up.error is None
+
+
+def test_a_lost_accept_after_the_invalid_sequence_shortcut_is_confirmed_by_the_count():
+    """As above, but the ACCEPTED is lost too: our resent last item finds no upload in
+    progress (MAV_MISSION_ERROR), and the vehicle's MISSION_COUNT confirms the upload."""
+    items = items_of("paper-case2-line.yaml")
+    last = len(items) - 1
+    up = Uploader(*VEHICLE, items=items)
+    up.start(0.0)
+    for seq in range(last):
+        req = _from_vehicle(mavlink2.MAVLink_mission_request_int_message(255, 190, seq, 0))
+        up.handle(req, 0.1 * (seq + 1))
+    up.poll(10.0)
+    up.handle(_from_vehicle(mavlink2.MAVLink_mission_ack_message(255, 190, 13, 0)), 10.1)
+    (resent,) = up.poll(20.0)
+    assert (resent.get_type(), resent.seq) == ("MISSION_ITEM_INT", last)
+    error = _from_vehicle(mavlink2.MAVLink_mission_ack_message(255, 190, 1, 0))
+    (ask,) = up.handle(error, 20.1)
+    assert ask.get_type() == "MISSION_REQUEST_LIST" and not up.done
+    count = mavlink2.MAVLink_mission_count_message(255, 190, len(items), 0)
+    up.handle(_from_vehicle(count), 20.2)
+    assert up.done and up.error is None and up.verified

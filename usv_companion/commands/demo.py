@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -232,7 +233,6 @@ def run(args: argparse.Namespace) -> int:
     from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
     from ..mission.geodesy import LocalFrame
-    from ..mission.protocol import open_link, wait_for_vehicle
 
     mission = load_mission(args.mission)
     vessel = load_vessel(args.vessel or mission.vessel or "cybership2-paper")
@@ -245,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
     tmp = tempfile.TemporaryDirectory(prefix="usv-demo-")
     daemon_csv = str(Path(tmp.name) / "daemon.csv")
     report_file = str(Path(tmp.name) / "report.json")
-    listener = open_link("udpin:127.0.0.1:0", source_system=254)
+    listener = _telemetry_listener(source_system=254)
     gcs_port = int(listener.port.getsockname()[1])
     samples = Samples()
     try:
@@ -295,7 +295,7 @@ def run(args: argparse.Namespace) -> int:
                 )
             with start("usv-sitl", sitl_argv) as sitl:
                 sitl.wait_line("usv-sitl ready", START_TIMEOUT_S)
-                vehicle = wait_for_vehicle(listener, f"udpin:127.0.0.1:{gcs_port}", 10.0)
+                vehicle = _wait_for_vehicle(listener, f"udpin:127.0.0.1:{gcs_port}", 10.0)
                 for msg_id in (
                     mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                     mavlink2.MAVLINK_MSG_ID_ATTITUDE,
@@ -346,6 +346,41 @@ def run(args: argparse.Namespace) -> int:
         print(f"demo: plot written to {args.plot}", file=sys.stderr)
     tmp.cleanup()
     return 0
+
+
+@dataclasses.dataclass(frozen=True)
+class _Heard:
+    system: int
+    component: int
+
+
+def _telemetry_listener(source_system: int) -> Any:
+    """A blocking pymavlink socket on 127.0.0.1 (port 0) that watches the SITL's telemetry.
+
+    The demo is an observer beside the daemon, not a ground station: it never runs the mission
+    protocol (that is :mod:`usv_companion.mission.exchange`, on the daemon's asyncio link)."""
+    from pymavlink import mavutil
+
+    return mavutil.mavlink_connection(
+        "udpin:127.0.0.1:0",
+        source_system=source_system,
+        source_component=190,
+        dialect="ardupilotmega",
+        autoreconnect=False,
+    )
+
+
+def _wait_for_vehicle(conn: Any, label: str, timeout_s: float) -> _Heard:
+    """The first autopilot HEARTBEAT on ``conn`` within ``timeout_s``; ProtocolError if none."""
+    from ..errors import ProtocolError
+    from ..mission.exchange import is_vehicle_heartbeat
+
+    deadline = time.monotonic() + timeout_s
+    while (left := deadline - time.monotonic()) > 0:
+        msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=min(0.25, left))
+        if msg is not None and is_vehicle_heartbeat(msg):
+            return _Heard(msg.get_srcSystem(), msg.get_srcComponent())
+    raise ProtocolError(f"timeout: no HEARTBEAT from a vehicle on {label} within {timeout_s:g} s")
 
 
 def follow(

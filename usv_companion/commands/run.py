@@ -123,12 +123,12 @@ def load_run_mission(settings: RunSettings) -> Mission:
     """
     if settings.mission != "vehicle":
         return load_mission(settings.mission)
-    from ..mission.protocol import fetch_vehicle_mission
+    from ..mission.exchange import fetch_vehicle_mission
 
     print(
         f"usv-companion: downloading the vehicle's mission on {settings.connect}", file=sys.stderr
     )
-    mission = fetch_vehicle_mission(settings.connect)
+    mission = fetch_vehicle_mission(settings.connect, signing=settings.signing)
     print(
         f"usv-companion: vehicle mission: {len(mission.legs)} legs, {mission.path.length:.0f} m",
         file=sys.stderr,

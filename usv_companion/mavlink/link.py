@@ -1,9 +1,12 @@
 """An asyncio MAVLink link over UDP, TCP or a serial port, with pymavlink doing the framing.
 
-Connection strings are pymavlink's (``mavutil.mavlink_connection``), plus ``DEVICE:BAUD``:
+Connection strings are pymavlink's (``mavutil.mavlink_connection``), plus ``DEVICE:BAUD``.
+:func:`parse_endpoint` is the one parser: ``run``, ``mission upload/download`` and
+``install-service`` all read a string through it, so it means the same to each:
 
 ========================  ==================================================================
 ``udpin:HOST:PORT``       listen on HOST:PORT (``udp:`` is the same); replies go to the vehicle
+``HOST:PORT``             the same as ``udpin:HOST:PORT`` (pymavlink listens on a bare one too)
 ``udpout:HOST:PORT``      send to HOST:PORT from an ephemeral port; the peer learns our address
 ``tcp:HOST:PORT``         connect to a TCP server (ArduPilot SITL's 5760), reconnecting
 ``tcpin:HOST:PORT``       accept one TCP client at a time
@@ -91,7 +94,7 @@ def parse_endpoint(url: str) -> Endpoint:
     """
     text = url.strip()
     forms = (
-        "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "
+        "udpin:HOST:PORT (or HOST:PORT), udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "
         "/dev/DEVICE,BAUD or /dev/DEVICE:BAUD"
     )
     prefix, sep, rest = text.partition(":")
@@ -115,6 +118,13 @@ def parse_endpoint(url: str) -> Endpoint:
         if baud <= 0:
             raise LinkError(f"bad connection string {url!r}: baud rate must be positive")
         return Endpoint("serial", device=device, baud=baud)
+    bare = _HOSTPORT.match(text)
+    if bare and bare.group("host"):
+        # pymavlink's mavlink_connection opens any other "HOST:PORT" as udpin (input=True)
+        port = int(bare.group("port"))
+        if not 0 <= port <= 65535:
+            raise LinkError(f"bad connection string {url!r}: port {port} out of range")
+        return Endpoint("udpin", host=bare.group("host").strip("[]"), port=port)
     raise LinkError(f"bad connection string {url!r}; use one of {forms}")
 
 

@@ -9,6 +9,10 @@
   by file extension.
 * ``upload FILE --connect URL``: the mission protocol with progress, failures by name.
 * ``download --connect URL --out FILE.yaml`` (or ``.plan``/``.waypoints``).
+
+``upload`` and ``download`` speak over the daemon's own asyncio link
+(:mod:`.exchange`): the connection string means what it means to ``run``, and
+``--signing-key FILE`` or ``--config FILE`` (its ``signing:`` section) sign as the daemon does.
 """
 
 from __future__ import annotations
@@ -16,15 +20,19 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from pathlib import Path as FsPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..errors import LinkError, MissionError, ProtocolError, UsvError
+from ..errors import ConfigError, LinkError, MissionError, ProtocolError, UsvError
 from .loader import check_mission, load_mission
 from .model import Mission
+
+if TYPE_CHECKING:
+    from .exchange import MissionExchange
+    from .protocol import Transfer
 
 EXIT_OK = 0
 EXIT_INVALID = 1
@@ -84,9 +92,19 @@ def register(sub: Any) -> None:
 def _link_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--connect",
-        required=True,
         metavar="URL",
-        help="pymavlink URL: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,57600",
+        help="as for run: udpin:HOST:PORT (or HOST:PORT), udpout:HOST:PORT, tcp:HOST:PORT, "
+        "tcpin:HOST:PORT, /dev/DEVICE,BAUD or /dev/DEVICE:BAUD (default: connect: in --config)",
+    )
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 bytes, hex or base64): sign, and drop unsigned input",
+    )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="the service's config file: its signing section (and connect) are used",
     )
     p.add_argument(
         "--timeout",
@@ -410,7 +428,6 @@ def _peek(file: str) -> str | None:
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
-    from . import protocol
     from .items import mission_to_items
     from .qgc import file_kind, read_items
 
@@ -435,14 +452,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
     except MissionError as exc:
         _out(exc.format())
         return EXIT_INVALID
-    log = _out if args.verbose else None
-    got = _exchange(
-        args,
-        "upload",
-        lambda v: protocol.upload(
-            v, items, args.timeout, args.retries, protocol.stderr_progress("upload"), log
-        ),
-    )
+    got = _exchange(args, "upload", lambda ex: ex.upload(items))
     if got is None:
         return EXIT_FAILED
     _out(
@@ -452,37 +462,60 @@ def cmd_upload(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _exchange(args: argparse.Namespace, verb: str, run: Callable[[Any], Any]) -> Any:
-    """Connect to ``--connect``, run one mission exchange, always close; None on failure (the
-    reason printed as ``usv-companion: VERB failed: ...``)."""
-    from . import protocol
+def link_settings(args: argparse.Namespace) -> tuple[str, Any]:
+    """(connection string, SigningSettings or None) from ``--connect``, ``--signing-key`` and
+    ``--config``: the command line wins; the config lends ``connect`` and its ``signing``
+    section (with ``--signing-key``, its timestamp file and link id). Raises ConfigError."""
+    from ..config import SigningSettings, load_config_file
 
+    file_values = load_config_file(args.config) if args.config else {}
+    url = args.connect or file_values.get("connect")
+    if not url:
+        raise ConfigError(
+            "--connect is required (on the command line or as 'connect:' in --config)"
+        )
+    signing = file_values.get("signing")
+    if args.signing_key:
+        signing = SigningSettings(
+            args.signing_key,
+            signing.timestamp_file if signing is not None else None,
+            signing.link_id if signing is not None else 0,
+        )
+    return str(url), signing
+
+
+def _exchange(
+    args: argparse.Namespace, verb: str, run: Callable[[MissionExchange], Awaitable[Any]]
+) -> Transfer | None:
+    """Connect to the vehicle (:func:`link_settings`), run one mission exchange, always close;
+    None on failure (the reason printed as ``usv-companion: VERB failed: ...``)."""
+    from .exchange import LinkOptions, VehicleLink, transfer
+    from .protocol import stderr_progress
+
+    url, signing = link_settings(args)
+
+    def on_vehicle(v: VehicleLink) -> None:
+        signed = ", signed" if signing is not None else ""
+        _out(f"vehicle: system {v.system}, component {v.component} on {url}{signed}")
+
+    opts = LinkOptions(
+        signing=signing,
+        heartbeat_timeout_s=args.heartbeat_timeout,
+        timeout_s=args.timeout,
+        retries=args.retries,
+        progress=stderr_progress(verb),
+        log=_out if args.verbose else None,
+        on_vehicle=on_vehicle,
+    )
     try:
-        vehicle = protocol.connect(args.connect, args.heartbeat_timeout)
+        return transfer(url, run, opts)
     except (LinkError, ProtocolError) as exc:
         _err(f"usv-companion: {verb} failed: {exc}")
         return None
-    try:
-        _out(f"vehicle: system {vehicle.system}, component {vehicle.component} on {args.connect}")
-        return run(vehicle)
-    except (LinkError, ProtocolError) as exc:
-        _err(f"usv-companion: {verb} failed: {exc}")
-        return None
-    finally:
-        vehicle.close()
 
 
 def cmd_download(args: argparse.Namespace) -> int:
-    from . import protocol
-
-    log = _out if args.verbose else None
-    got = _exchange(
-        args,
-        "download",
-        lambda v: protocol.download(
-            v, args.timeout, args.retries, protocol.stderr_progress("download"), log
-        ),
-    )
+    got = _exchange(args, "download", lambda ex: ex.download())
     if got is None:
         return EXIT_FAILED
     _out(f"downloaded {len(got.items)} items in {got.seconds:.2f} s ({got.resends} resends)")

@@ -27,27 +27,25 @@ name: the MAV_MISSION_RESULT of a MISSION_ACK (``MAV_MISSION_NO_SPACE``, ...), o
 
 The sessions (:class:`Uploader`, :class:`Downloader`) are sans-IO: ``start``, ``handle(msg)``
 and ``poll(now)`` return the messages to send, so the daemon can drive them on its own link
-and the tests with messages built in memory. :func:`run_session` drives one over a pymavlink
-connection.
+and the tests with messages built in memory. :class:`~.exchange.MissionExchange` drives one
+over the same asyncio :class:`~usv_companion.mavlink.link.Link` (and signing) as the daemon;
+this module does no I/O and imports neither asyncio nor sockets.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 os.environ["MAVLINK20"] = "1"
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from ..errors import LinkError, ProtocolError
+from ..errors import ProtocolError
 from .items import MissionItem
 
 MISSION_TYPE = mavlink2.MAV_MISSION_TYPE_MISSION
@@ -59,7 +57,6 @@ DEFAULT_RETRIES = 8
 HEARTBEAT_TIMEOUT_S = 5.0
 
 Progress = Callable[[int, int], None]  # (items done, total)
-Clock = Callable[[], float]
 
 
 def result_name(code: int) -> str:
@@ -177,6 +174,19 @@ class _Session:
         return ok
 
     _own_system: int = GCS_SYSTEM
+    TYPES: ClassVar[frozenset[str]] = frozenset()  # the message types :meth:`handle` reads
+
+    def handle(self, msg: Any, now: float) -> list[Any]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def consume(self, msg: Any, now: float) -> tuple[bool, list[Any]]:
+        """:meth:`handle`, and whether ``msg`` was this session's: one of its message types,
+        from the vehicle, for us and for the mission (not the fence or rally points)."""
+        if self.done or msg.get_type() not in self.TYPES:
+            return False, []
+        ignored = self.ignored
+        out = self.handle(msg, now)
+        return self.ignored == ignored, out
 
     def poll(self, now: float) -> list[Any]:
         """Resend on timeout; fail after ``retries`` resends without progress."""
@@ -210,6 +220,9 @@ class Uploader(_Session):
       mission's MISSION_COUNT; the upload is confirmed when it equals ours (``verified``).
     """
 
+    TYPES: ClassVar[frozenset[str]] = frozenset(
+        {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"}
+    )
     items: Sequence[MissionItem] = ()
     verified: bool = False
     _requested: int = -1  # highest seq requested so far
@@ -244,7 +257,7 @@ class Uploader(_Session):
         if self.done:
             return []
         mtype = msg.get_type()
-        if mtype not in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"):
+        if mtype not in self.TYPES:
             return []
         if not self._from_vehicle(msg):
             return []
@@ -264,7 +277,9 @@ class Uploader(_Session):
         if mtype == "MISSION_ACK":
             self._note(f"<- {_describe(msg)}")
             if msg.type == ACCEPTED:
-                if self._requested < last:
+                # The last item may have gone unrequested (the INVALID_SEQUENCE shortcut
+                # below): having sent it is what lets the vehicle accept.
+                if max(self._requested, self._sent) < last:
                     return self._fail(
                         now,
                         f"MAV_MISSION_ACCEPTED after only {self._requested + 1} of "
@@ -285,7 +300,7 @@ class Uploader(_Session):
             if (
                 msg.type == mavlink2.MAV_MISSION_ERROR
                 and self._sent == last
-                and self._requested == last
+                and self._requested >= last - 1  # requested, or sent after INVALID_SEQUENCE
                 and self.resends > 0
             ):
                 self._verifying = True
@@ -323,6 +338,9 @@ class Uploader(_Session):
 class Downloader(_Session):
     """Download the vehicle's mission; ``items`` holds it when ``done`` without ``error``."""
 
+    TYPES: ClassVar[frozenset[str]] = frozenset(
+        {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}
+    )
     items: list[MissionItem] = field(default_factory=list)
     count: int | None = None
 
@@ -357,7 +375,7 @@ class Downloader(_Session):
         if self.done:
             return []
         mtype = msg.get_type()
-        if mtype not in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"):
+        if mtype not in self.TYPES:
             return []
         if not self._from_vehicle(msg):
             return []
@@ -403,133 +421,7 @@ def _describe(msg: Any) -> str:
     return t
 
 
-# --------------------------------------------------------------------------- over a link
-
-
-@dataclass
-class Vehicle:
-    """An open pymavlink connection and the vehicle heard on it."""
-
-    conn: Any
-    system: int
-    component: int
-    url: str
-    autopilot: int = 0
-    mav_type: int = 0
-
-    def close(self) -> None:
-        with contextlib.suppress(OSError):  # closing a socket that is already gone
-            self.conn.close()
-
-
-def open_link(url: str, source_system: int = GCS_SYSTEM) -> Any:
-    """A pymavlink connection for ``url`` (udpin:, udpout:, tcp:, a serial device), as a
-    ground station (``source_system``, component MAV_COMP_ID_MISSIONPLANNER). Raises LinkError."""
-    try:
-        return mavutil.mavlink_connection(
-            url,
-            source_system=source_system,
-            source_component=GCS_COMPONENT,
-            dialect="ardupilotmega",
-            autoreconnect=False,
-        )
-    except Exception as exc:  # pymavlink raises bare OSErrors, ValueErrors, serial errors...
-        raise LinkError(f"cannot open {url}: {exc}") from None
-
-
-def wait_for_vehicle(
-    conn: Any,
-    label: str,
-    heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S,
-    target_system: int | None = None,
-    clock: Clock = time.monotonic,
-) -> Vehicle:
-    """Wait for an autopilot's HEARTBEAT on an open connection (sending ours once a second, so
-    that udpout/tcp peers learn our address). Raises ProtocolError (timeout) within the bound."""
-    deadline = clock() + heartbeat_timeout_s
-    next_hb = 0.0
-    while True:
-        now = clock()
-        if now >= deadline:
-            raise ProtocolError(
-                f"timeout: no HEARTBEAT from a vehicle on {label} within "
-                f"{heartbeat_timeout_s:g} s (is it running, and is this the right --connect?)"
-            )
-        if now >= next_hb:
-            _send(
-                conn,
-                mavlink2.MAVLink_heartbeat_message(
-                    mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
-                ),
-            )
-            next_hb = now + 1.0
-        msg = conn.recv_match(
-            type="HEARTBEAT", blocking=True, timeout=min(0.25, max(0.01, deadline - now))
-        )
-        if msg is None:
-            continue
-        if msg.type == mavlink2.MAV_TYPE_GCS or msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
-            continue
-        if target_system is not None and msg.get_srcSystem() != target_system:
-            continue
-        return Vehicle(
-            conn, msg.get_srcSystem(), msg.get_srcComponent(), label, msg.autopilot, msg.type
-        )
-
-
-def connect(
-    url: str,
-    heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S,
-    source_system: int = GCS_SYSTEM,
-    target_system: int | None = None,
-    clock: Clock = time.monotonic,
-) -> Vehicle:
-    """:func:`open_link` then :func:`wait_for_vehicle`; the link is closed on failure."""
-    conn = open_link(url, source_system)
-    try:
-        return wait_for_vehicle(conn, url, heartbeat_timeout_s, target_system, clock)
-    except BaseException:
-        conn.close()
-        raise
-
-
-def _send(conn: Any, msg: Any) -> None:
-    try:
-        conn.mav.send(msg)
-    except OSError as exc:
-        raise LinkError(f"cannot send {msg.get_type()}: {exc}") from None
-
-
-_TYPES = [
-    "MISSION_REQUEST_INT",
-    "MISSION_REQUEST",
-    "MISSION_ACK",
-    "MISSION_COUNT",
-    "MISSION_ITEM_INT",
-    "MISSION_ITEM",
-]
-
-
-def run_session(
-    vehicle: Vehicle,
-    session: Uploader | Downloader,
-    clock: Clock = time.monotonic,
-) -> None:
-    """Drive ``session`` over the vehicle's connection until it is done; raise its error."""
-    session._own_system = vehicle.conn.mav.srcSystem
-    for m in session.start(clock()):
-        _send(vehicle.conn, m)
-    while not session.done:
-        now = clock()
-        wait = max(0.0, min(session.deadline - now, 0.2))
-        msg = vehicle.conn.recv_match(type=_TYPES, blocking=True, timeout=wait)
-        now = clock()
-        out = session.handle(msg, now) if msg is not None else []
-        out += session.poll(now)
-        for m in out:
-            _send(vehicle.conn, m)
-    if session.error is not None:
-        raise session.error
+# --------------------------------------------------------------------------- outcomes
 
 
 @dataclass(frozen=True)
@@ -539,63 +431,6 @@ class Transfer:
     items: list[MissionItem]
     seconds: float
     resends: int
-
-
-def upload(
-    vehicle: Vehicle,
-    items: Sequence[MissionItem],
-    timeout_s: float = DEFAULT_TIMEOUT_S,
-    retries: int = DEFAULT_RETRIES,
-    progress: Progress | None = None,
-    log: Callable[[str], None] | None = None,
-    clock: Clock = time.monotonic,
-) -> Transfer:
-    """Upload ``items`` to the vehicle; raise ProtocolError naming the failure."""
-    up = Uploader(
-        vehicle.system, vehicle.component, timeout_s, retries, progress, log, items=list(items)
-    )
-    run_session(vehicle, up, clock)
-    return Transfer(list(items), up.finished_at - up.started_at, up.resends)
-
-
-def download(
-    vehicle: Vehicle,
-    timeout_s: float = DEFAULT_TIMEOUT_S,
-    retries: int = DEFAULT_RETRIES,
-    progress: Progress | None = None,
-    log: Callable[[str], None] | None = None,
-    clock: Clock = time.monotonic,
-) -> Transfer:
-    """The vehicle's mission items (seq 0 = home); raise ProtocolError naming the failure."""
-    down = Downloader(vehicle.system, vehicle.component, timeout_s, retries, progress, log)
-    run_session(vehicle, down, clock)
-    return Transfer(down.items, down.finished_at - down.started_at, down.resends)
-
-
-def fetch_vehicle_mission(
-    url: str,
-    heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S,
-    timeout_s: float = DEFAULT_TIMEOUT_S,
-    retries: int = DEFAULT_RETRIES,
-    smoothing: float | None = 0.5,
-    template: Any = None,
-    name: str = "vehicle",
-) -> Any:
-    """The vehicle's mission as a validated :class:`Mission`, for ``run --mission vehicle``.
-
-    Opens ``url``, downloads, converts (:func:`items.items_to_document`, corners rounded with
-    ``smoothing`` so the path has a tangent everywhere) and loads it through the mission
-    loader, so a vehicle mission is checked exactly like a file. ``template`` (a Mission)
-    lends vessel, guidance and control gains. Raises LinkError, ProtocolError or MissionError.
-    The daemon, which owns its link, can instead drive a :class:`Downloader` itself and call
-    :func:`mission_from_items`.
-    """
-    vehicle = connect(url, heartbeat_timeout_s)
-    try:
-        got = download(vehicle, timeout_s, retries)
-    finally:
-        vehicle.close()
-    return mission_from_items(got.items, name=name, smoothing=smoothing, template=template)
 
 
 def mission_from_items(
