@@ -7,9 +7,9 @@ import pytest
 from tests.support.companion import CASE2, initial_arg
 from tests.support.daemon_proc import run_daemon
 from tests.support.mavrelay import MavRelay
-from tests.support.net import LOOPBACK
-from tests.support.sitl_proc import mavlink_listener, run_sitl
-from usv_companion.mission import protocol
+from tests.support.net import LOOPBACK, free_udp_port
+from tests.support.sitl_proc import run_sitl
+from usv_companion.mission.exchange import LinkOptions, upload_mission
 from usv_companion.mission.items import mission_to_items
 from usv_companion.mission.loader import load_mission
 
@@ -20,13 +20,16 @@ def test_the_daemon_downloads_the_vehicles_mission_and_follows_it() -> None:
     m = load_mission(CASE2)
     plan = mission_to_items(m)
     origin = f"{m.origin[0]},{m.origin[1]}" if m.origin else "0,0"
+    gcs_port = free_udp_port()  # the uploader's Link binds it (udpin)
     with (
         MavRelay() as relay,
-        mavlink_listener() as (gcs, gcs_port),
         run_sitl("--origin", origin, *initial_arg(m), outs=[relay.sitl_port, gcs_port]),
     ):
-        vehicle = protocol.wait_for_vehicle(gcs, f"udpin:{LOOPBACK}:{gcs_port}", 10.0)
-        protocol.upload(vehicle, plan.items, timeout_s=0.5)
+        upload_mission(
+            f"udpin:{LOOPBACK}:{gcs_port}",
+            plan.items,
+            LinkOptions(heartbeat_timeout_s=10.0, timeout_s=0.5),
+        )
         with run_daemon(
             "--connect",
             f"udpout:127.0.0.1:{relay.daemon_port}",

@@ -240,3 +240,81 @@ def test_the_signed_daemon_rejects_and_counts_forged_telemetry_and_commands(
     report = d.stdout()
     assert "bad signature 30" in report, report
     assert "-> WAITING_LINK" not in d.log() and "HOLD" not in d.log()
+
+
+# ---------------------------------------------------------------- mission upload / download
+
+WPL_MISSION = Path(__file__).resolve().parents[1] / "missions" / "harbour-tour.yaml"
+
+
+def test_signed_mission_upload_and_download_round_trip_against_a_signed_sitl(
+    key_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``mission upload --signing-key`` then ``mission download --config`` (its signing
+    section): the vehicle acts only on signed frames, so the round trip proves both sign."""
+    from tests.support.net import LOOPBACK, free_udp_port
+    from usv_companion.cli import main
+    from usv_companion.mission.qgc import read_wpl
+
+    wpl, got = tmp_path / "tour.waypoints", tmp_path / "got.waypoints"
+    assert main(["mission", "convert", str(WPL_MISSION), str(wpl)]) == 0
+    port = free_udp_port()  # the CLI's Link binds it (udpin)
+    url = f"udpin:{LOOPBACK}:{port}"
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text(
+        f"connect: {url}\nsigning:\n  key_file: {key_file}\n"
+        f"  timestamp_file: {tmp_path / 'signing-timestamp'}\n"
+    )
+    with run_sitl(
+        "--signing-key", str(key_file), "--origin", "63.4389,10.399", outs=[port], speedup=4
+    ) as sitl:
+        up = ["mission", "upload", str(wpl), "--connect", url, "--signing-key", str(key_file)]
+        assert main(up) == 0
+        assert main(["mission", "download", "--config", str(cfg), "--out", str(got)]) == 0
+        out = capsys.readouterr().out
+        assert sitl.terminate(STOP_TIMEOUT_S) == 0
+        summary = sitl.wait_for_line("usv-sitl: stopped")
+    assert f"vehicle: system 1, component 1 on {url}, signed" in out
+    assert "uploaded 35 items in" in out and "downloaded 35 items in" in out
+    sent, back = read_wpl(wpl.read_text()), read_wpl(got.read_text())
+    fields = [(i.command, i.x, i.y) for i in sent[1:]]
+    assert [(i.command, i.x, i.y) for i in back[1:]] == fields
+    assert "signature" not in summary, summary  # the vehicle rejected nothing of ours
+    assert int((tmp_path / "signing-timestamp").read_text()) > 0  # saved for the next start
+
+
+def test_an_unsigned_mission_download_from_a_signed_sitl_says_to_give_the_key(
+    key_file: Path, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from tests.support.net import LOOPBACK, free_udp_port
+    from usv_companion.cli import main
+
+    port = free_udp_port()
+    url = f"udpin:{LOOPBACK}:{port}"
+    with run_sitl("--signing-key", str(key_file), outs=[port], speedup=4):
+        argv = ["mission", "download", "--connect", url, "--out", str(tmp_path / "x.yaml")]
+        code = main([*argv, "--timeout", "0.2", "--retries", "1"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "timeout: no MISSION_COUNT after MISSION_REQUEST_LIST" in err
+    assert "the vehicle signs its messages" in err and "--signing-key FILE" in err
+
+
+def test_a_mission_download_with_the_wrong_key_names_the_key_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tests.support.net import LOOPBACK, free_udp_port
+    from usv_companion.cli import main
+
+    vehicle_key, ours = tmp_path / "vehicle.key", tmp_path / "ours.key"
+    vehicle_key.write_text(OTHER_KEY.hex())
+    ours.write_text(KEY.hex())
+    ours.chmod(0o600)
+    port = free_udp_port()
+    url = f"udpin:{LOOPBACK}:{port}"
+    with run_sitl("--signing-key", str(vehicle_key), outs=[port], speedup=4):
+        argv = ["mission", "download", "--connect", url, "--out", str(tmp_path / "x.yaml")]
+        code = main([*argv, "--signing-key", str(ours), "--heartbeat-timeout", "4"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"does not verify with the key in {ours}" in err, err
