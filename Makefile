@@ -7,16 +7,36 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 MISSION ?= missions/paper-case1-circle.yaml
 OUT ?= out
+# The oldest Python the package supports, read from pyproject.toml's requires-python (">=X.Y").
+MIN_PYTHON := $(shell sed -n 's/^requires-python *= *">= *\([0-9.]*\)".*/\1/p' pyproject.toml)
+# What identifies an interpreter: its version and its installation (a venv reports the
+# interpreter it was built from as sys.base_prefix).
+PY_ID := import sys; print(sys.version.split()[0], sys.base_prefix)
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup venv-check demo test lint bench clean
+
+# A .venv built by another interpreter (an earlier `make PYTHON=python3.10`, a Python upgrade, a
+# copied tree) is removed, so the stamp rule below rebuilds it from $(PYTHON). $(PYTHON) itself
+# must satisfy requires-python: refuse it before creating anything.
+venv-check:
+	@want=$$($(PYTHON) -c '$(PY_ID)' 2>/dev/null) || { \
+	  echo "make: cannot run PYTHON=$(PYTHON); install Python >= $(MIN_PYTHON) or pass PYTHON=..." >&2; exit 1; }; \
+	if ! $(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] < tuple(map(int, "$(MIN_PYTHON)".split("."))))'; then \
+	  echo "make: PYTHON=$(PYTHON) is Python $${want%% *}; usv-companion needs Python >= $(MIN_PYTHON) (requires-python in pyproject.toml). Try PYTHON=python$(MIN_PYTHON)" >&2; exit 1; fi; \
+	if [ -e $(VENV) ]; then \
+	  have=$$($(BIN)/python -c '$(PY_ID)' 2>/dev/null || echo "a broken interpreter"); \
+	  if [ "$$have" != "$$want" ]; then \
+	    echo "make: $(VENV) was built from Python $$have, not from PYTHON=$(PYTHON) ($$want): rebuilding it" >&2; \
+	    rm -rf $(VENV); fi; fi
 
 $(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); exit 1; }
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-setup: $(STAMP)
+setup: venv-check
+	@$(MAKE) --no-print-directory -q $(STAMP) || $(MAKE) --no-print-directory $(STAMP)
 
 demo: setup
 	mkdir -p $(OUT)
