@@ -66,7 +66,8 @@ row is in **bold**. y_e and x_e are the Serret-Frenet errors to the virtual targ
 * Monte Carlo scenarios: *med* is the median over the runs, *worst* the largest value; a time
   that some runs never reach shows as *never (k/N)*.
 
-Laws: `improved-los` (Liu et al. 2017, eq. 5, 6, 12 with ERRATA), `classic-los` (constant
+Laws: `improved-los` (Liu et al. 2017, eq. 5, 6, 12 with lambda_3 in eq. 12, see
+docs/control.md, "Corrections to the printed paper"), `classic-los` (constant
 Delta = Delta(0) of the improved law), `ilos` (Børhaug et al. 2008) and `alos` (Fossen 2023,
 with a projection |beta_hat| <= 30 deg) as heading references with the same constant Delta,
 `improved-ilos` (the ILOS integral inside the improved look-ahead, course reference). Options:
