@@ -53,10 +53,21 @@ def _floats(text: str, n: int, what: str) -> list[float]:
     return vals
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` with each option's default, except where there is none to show."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        default = action.default
+        if default is None or default is False or default == [] or default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="usv-sitl",
         description="A MAVLink boat over UDP that behaves like ArduPilot Rover (boat frame).",
+        formatter_class=_DefaultsFormatter,
     )
     p.add_argument("--vessel", default=DEFAULT_VESSEL, help="profile name or YAML file")
     p.add_argument("--origin", default="-35.363262,149.165237", help="LAT,LON of local (0, 0)")
@@ -65,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", action="append", default=[], help="udp:HOST:PORT to stream to (repeatable)"
     )
     p.add_argument("--speedup", type=float, default=1.0, help="N x real time; 0 = max")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the random disturbances")
     p.add_argument("--current", help="SPEED_M_S@DIR_DEG (direction it flows towards)")
     p.add_argument("--wind", help="SPEED_M_S@DIR_DEG[,GUST_STD] (direction it comes from)")
     p.add_argument("--waves", help="HS_M@DIR_DEG[,PERIOD_S] (direction they come from)")

@@ -24,7 +24,7 @@ def test_demo_follows_the_mission_and_prints_the_simulate_metrics(tmp_path: Path
     png, log = tmp_path / "demo.png", tmp_path / "demo.csv"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     done = subprocess.run(
-        [sys.executable, "-m", "usv_companion.cli", "demo", str(CASE2), "--duration", "9",
+        [sys.executable, "-m", "usv_companion.cli", "demo", str(CASE2), "--duration", "9", "--json",
          "--plot", str(png), "--log", str(log)],
         cwd=str(tmp_path), capture_output=True, text=True, timeout=80, env=env,
     )  # fmt: skip

@@ -11,6 +11,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from . import __version__
 from .errors import UsvError
 
 # Modules that provide sub-commands, in the order they are listed in --help.
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Improved-LOS guidance and backstepping control for unmanned surface "
         "vessels (Liu et al. 2017), over MAVLink.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)

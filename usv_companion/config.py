@@ -57,6 +57,7 @@ class RunSettings:
     predict: bool = True  # predict the state to the control instant
     report_json: str | None = None  # write the exit report as JSON here
     current_observer: bool = False  # estimate the current and hand it to the law (manual outputs)
+    verbose: bool = False  # debug logging
     signing: SigningSettings | None = None
 
     @property
@@ -114,6 +115,8 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "predict": _flag,
     "report_json": _text,
     "current_observer": _flag,
+    "verbose": _flag,
+    "no_predict": _flag,  # --no-predict: the same as predict with the opposite value
 }
 SIGNING_KEYS = ("key_file", "timestamp_file", "link_id")
 INTEGER_KEYS = ("sysid", "target_sysid")
@@ -197,6 +200,9 @@ def load_config_file(path: str) -> dict[str, Any]:
         problem = check_value(key, value)
         if problem:
             raise error_at(value_node, f"{key} {problem}", ConfigError, path)
+        if key == "no_predict":  # the file key of --no-predict; --predict's is predict
+            out["predict"] = not value
+            continue
         out[key] = _coerce(key, value)
     return out
 

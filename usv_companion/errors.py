@@ -86,3 +86,27 @@ class MissionErrors(MissionError):
 
     def format(self) -> str:
         return "\n".join(e.format() for e in self.errors)
+
+
+class OutputPathError(UsvError, FileNotFoundError):
+    """An output file (plot, log, report) that could not be written where it was asked for.
+
+    Raised before a run starts, so that a long run never ends in a traceback about its outputs.
+    """
+
+
+class MissingDependencyError(UsvError, ImportError):
+    """An optional dependency (matplotlib for plots) that a requested feature needs."""
+
+
+class StopSignal(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP received by a command that cleans up before it exits (demo).
+
+    A KeyboardInterrupt, so that it unwinds every ``with`` and ``finally`` like Ctrl-C does.
+    """
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum

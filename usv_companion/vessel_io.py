@@ -11,6 +11,7 @@ Errors read ``FILE:LINE:COL: message`` and point at the offending field.
 
 from __future__ import annotations
 
+import difflib
 import re
 from pathlib import Path as FsPath
 
@@ -27,7 +28,14 @@ def load_vessel(name_or_file: str) -> VesselModel:
         return get_profile(name_or_file)
     p = FsPath(name_or_file)
     if not p.is_file():
-        return get_profile(name_or_file)  # raises the "unknown vessel" message
+        try:
+            return get_profile(name_or_file)  # raises the "unknown vessel" message
+        except VesselError as exc:
+            lowered = {name.lower(): name for name in PROFILES}
+            close = difflib.get_close_matches(name_or_file.lower(), list(lowered), n=1)
+            if not close:
+                raise
+            raise VesselError(f"{exc.message}; did you mean {lowered[close[0]]!r}?") from None
     root = load_located_file(p, error=VesselError)
     if not isinstance(root, Map):
         raise error_at(root, "a vessel file must be a mapping of fields", VesselError, str(p))

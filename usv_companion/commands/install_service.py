@@ -9,6 +9,11 @@ It copies, from the project's ``systemd/`` directory:
 * ``config.yaml``             -> ``/etc/usv-companion/config.yaml``, only when there is none yet
   (``--force`` replaces it);
 
+* a mission (``--mission FILE`` or the name of a bundled mission) -> the file the config's
+  ``mission:`` names (``/etc/usv-companion/mission.yaml`` in the example config), after checking
+  it with the mission loader. Without ``--mission``, when that file does not exist, it says so
+  and prints the ``systemctl enable --now`` step only as what to run once it is there;
+
 and, when the config's ``connect`` is a serial device, writes a drop-in
 ``usv-companion.service.d/50-serial-device.conf`` with ``DeviceAllow=`` for that device and an
 ordering after its device unit. It never runs systemctl: it prints the commands that finish the
@@ -144,21 +149,75 @@ def _rewrite_exec(unit_text: str, exec_path: str) -> str:
     return "".join(lines)
 
 
-def _read_connect(config_path: Path) -> str | None:
+def _read_key(config_path: Path, key: str) -> str | None:
     try:
         data = yaml.safe_load(config_path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(
-            f"cannot read the link from the config: {exc}", file=str(config_path)
+            f"cannot read {key!r} from the config: {exc}", file=str(config_path)
         ) from exc
     if not isinstance(data, dict):
         return None
-    connect = data.get("connect")
-    return connect if isinstance(connect, str) else None
+    value = data.get(key)
+    return value if isinstance(value, str) else None
 
 
-def plan_install(source: Path, root: Path, exec_path: str, force: bool = False) -> list[Action]:
-    """The files to write or remove for an install below ``root``. Touches nothing."""
+def _read_connect(config_path: Path) -> str | None:
+    return _read_key(config_path, "connect")
+
+
+def below_root(root: Path, path: str) -> Path:
+    """``path`` (absolute, as the service sees it) below the install root."""
+    return root / path.lstrip("/")
+
+
+def missing_mission(root: Path, mission: str | None) -> str | None:
+    """What to tell when the config's mission file is not installed (None when all is well)."""
+    if mission is None:
+        return "the config names no mission: set 'mission:' in it (a file, or 'vehicle')"
+    if mission == "vehicle" or below_root(root, mission).is_file():
+        return None
+    return (
+        f"missing: {mission}, the mission the config names; the service cannot start without "
+        "it. Install one with `usv-companion install-service --mission FILE` (a mission file "
+        "or a bundled mission such as harbour-tour), copy one there (docs/deploy.md, section "
+        "4), or set 'mission: vehicle' to use the autopilot's mission"
+    )
+
+
+def mission_action(root: Path, mission_dest: str | None, mission_arg: str) -> Action:
+    """Install ``mission_arg`` (checked by the loader) where the config's ``mission:`` points."""
+    from ..bundled import resolve_mission
+    from ..mission.loader import load_mission
+
+    if mission_dest is None or mission_dest == "vehicle":
+        raise ConfigError(
+            "--mission: the config's 'mission:' is not a file path (it is "
+            f"{mission_dest!r}); set it to e.g. /etc/usv-companion/mission.yaml"
+        )
+    source = resolve_mission(mission_arg)
+    load_mission(source)  # refuse a mission the service would refuse, now
+    return Action(
+        "write",
+        below_root(root, mission_dest),
+        Path(source).read_bytes(),
+        0o640,
+        note=f"from {source}",
+    )
+
+
+def plan_install(
+    source: Path,
+    root: Path,
+    exec_path: str,
+    force: bool = False,
+    mission: str | None = None,
+) -> list[Action]:
+    """The files to write or remove for an install below ``root``. Touches nothing.
+
+    ``mission``: a mission file or bundled mission name to install where the config's
+    ``mission:`` points.
+    """
     if not (source / "usv-companion.service").is_file():
         raise ConfigError(
             f"no usv-companion.service in {source}: pass --source DIR, the systemd/ "
@@ -176,7 +235,10 @@ def plan_install(source: Path, root: Path, exec_path: str, force: bool = False) 
             content = _rewrite_exec(content.decode(), exec_path).encode()
         actions.append(Action("write", target, content, mode))
     config = root / CONFIG_DEST
-    connect = _read_connect(config if config.exists() and not force else source / "config.yaml")
+    active_config = config if config.exists() and not force else source / "config.yaml"
+    connect = _read_connect(active_config)
+    if mission is not None:
+        actions.append(mission_action(root, _read_key(active_config, "mission"), mission))
     device = serial_device(connect) if connect else None
     dropin = root / DROPIN_DEST
     if device is not None:
@@ -232,6 +294,12 @@ def register(sub: Any) -> None:
         help="the usv-companion executable systemd starts (default: this venv's)",
     )
     p.add_argument("--force", action="store_true", help="replace an existing config.yaml")
+    p.add_argument(
+        "--mission",
+        metavar="FILE|NAME",
+        help="mission file (or bundled mission name) to install where the config's 'mission:' "
+        "points; replaces the one there",
+    )
     p.set_defaults(func=run)
 
 
@@ -246,11 +314,23 @@ def run(args: argparse.Namespace) -> int:
             "ProtectHome=yes hides; install the venv under /opt (docs/deploy.md)",
             file=sys.stderr,
         )
-    actions = plan_install(args.source or default_source(), root, exec_path, args.force)
+    source = args.source or default_source()
+    actions = plan_install(source, root, exec_path, args.force, args.mission)
     for line in apply(actions, args.dry_run):
         print(line)
+    config = root / CONFIG_DEST
+    active_config = config if config.exists() else source / "config.yaml"
+    mission = _read_key(active_config, "mission")
+    planned = {a.dest for a in actions if a.kind == "write"}
+    installing = mission not in (None, "vehicle") and below_root(root, str(mission)) in planned
+    missing = None if installing else missing_mission(root, mission)
+    if missing is not None:
+        print(f"usv-companion: {missing}", file=sys.stderr)
     if root == Path("/"):
         print("then, as root:")
         for step in NEXT_STEPS:
-            print(f"  {step}")
+            if missing is not None and step.startswith("systemctl enable"):
+                print(f"  {step}    # only once the mission is in place (see above)")
+            else:
+                print(f"  {step}")
     return 0

@@ -71,6 +71,13 @@ def register(sub: Any) -> None:
     p.add_argument("--target-sysid", type=int, metavar="N", help="the vehicle's sysid")
     p.add_argument("--report-json", metavar="FILE", help="write the exit report as JSON")
     p.add_argument(
+        "--predict",
+        dest="predict",
+        action="store_const",
+        const=True,
+        help="predict the state to the control instant (the default)",
+    )
+    p.add_argument(
         "--no-predict",
         dest="predict",
         action="store_const",
@@ -84,7 +91,7 @@ def register(sub: Any) -> None:
         help="estimate the ocean current from telemetry and the thrust sent, and give the law "
         "the estimate (manual-rc, manual-control)",
     )
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    p.add_argument("-v", "--verbose", action="store_const", const=True, help="debug logging")
     p.set_defaults(func=run)
 
 
@@ -109,6 +116,7 @@ def settings_from_args(args: argparse.Namespace) -> RunSettings:
             "report_json",
             "predict",
             "current_observer",
+            "verbose",
         )
     }
     return merge_settings(file_values, cli)
@@ -218,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
     mission = load_run_mission(settings)
     vessel = load_vessel(settings.vessel or mission.vessel or "cybership2-paper")
-    listener = setup_logging(bool(getattr(args, "verbose", False)))
+    listener = setup_logging(settings.verbose)
     hooks, closers = build_hooks(settings)
     daemon = Daemon(settings, mission, vessel, hooks=hooks)
     try:

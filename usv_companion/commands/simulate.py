@@ -9,10 +9,12 @@ from typing import Any
 
 from sitl.environment import current_ned, parse_speed_dir
 
+from ..bundled import resolve_mission
 from ..guidance import GUIDANCE_LAWS, make_guidance
 from ..mission.loader import load_mission
 from ..simulate import SimConfig, simulate, stderr_progress, write_csv
 from ..vessel_io import load_vessel
+from .outputs import check_output_file, require_matplotlib
 
 
 def register(sub: Any) -> None:
@@ -21,7 +23,7 @@ def register(sub: Any) -> None:
         help="run a mission in process on the 3-DOF plant and report how well it followed",
         description="Run the closed loop (controller + RK4 plant) in process, with no MAVLink.",
     )
-    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("mission", help="mission YAML file, or the name of a bundled mission")
     p.add_argument("--vessel", help="built-in profile name or YAML file (default: the mission's)")
     p.add_argument(
         "--guidance", choices=GUIDANCE_LAWS, help="guidance law (default: the mission's)"
@@ -58,7 +60,11 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    mission = load_mission(args.mission)
+    check_output_file(args.log, "--log")
+    check_output_file(args.plot, "--plot")
+    if args.plot:
+        require_matplotlib()
+    mission = load_mission(resolve_mission(args.mission))
     vessel = load_vessel(args.vessel or mission.vessel or "cybership2-paper")
     guidance = make_guidance(args.guidance, mission.guidance) if args.guidance else None
     if not (0 < args.duration <= 24 * 3600):
