@@ -9,7 +9,7 @@
 * :mod:`~sitl.server.commands`: COMMAND_LONG / COMMAND_INT, SET_MODE, RC override,
   MANUAL_CONTROL, and the GUIDED targets;
 * :mod:`~sitl.server.params`: the PARAM protocol (and the MAVFTP NAK that sends GCSs to it);
-* :mod:`sitl.mission_server`: the mission protocol (sans-IO; the loop drives it).
+* :mod:`~sitl.server.missions`: the mission protocol (sans-IO; the loop drives it).
 
 What the rest of the project imports is re-exported here.
 """

@@ -13,7 +13,7 @@ PARAM_REQUEST_LIST.
 **Routing** (ArduPilot's): a message for another system or component is not handled; the
 others go to the room that answers their type (:mod:`~sitl.server.commands`,
 :mod:`~sitl.server.streams`, :mod:`~sitl.server.params`), else to the mission protocol
-(:mod:`sitl.mission_server`); anything else (the GCS's HEARTBEAT, TIMESYNC, ...) needs no answer.
+(:mod:`~sitl.server.missions`); anything else (the GCS's HEARTBEAT, TIMESYNC, ...) needs no answer.
 
 **Bad input** never crashes the loop: undecodable bytes, messages for another system or
 component, messages from a non-GCS sysid where one is required, and out-of-range or non-finite
@@ -33,8 +33,8 @@ from typing import Any
 
 from sitl.autopilot import Autopilot, NavInput, ParamSpec, ParamStore
 from sitl.environment import Measurement, World
-from sitl.mission_server import MissionServer
 from sitl.server.commands import Commands
+from sitl.server.missions import MissionServer
 from sitl.server.params import ParamProtocol
 from sitl.server.streams import Streams
 from sitl.server.transport import COMPID, SYSID, Link, Transport, parse_datagram
