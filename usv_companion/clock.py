@@ -20,9 +20,11 @@ import itertools
 import math
 import selectors
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, TypeVar
+
+T = TypeVar("T")
 
 
 class Clock(Protocol):
@@ -111,6 +113,30 @@ class FakeClock:
     async def run_until(self, t: float) -> None:
         """Advance to absolute time ``t``."""
         await self.advance(max(0.0, t - self._t))
+
+
+async def wait_for(clock: Clock, aw: Awaitable[T], timeout: float) -> T:
+    """``asyncio.wait_for`` on an injected clock: the result of ``aw``, or TimeoutError.
+
+    The time-out is a ``clock.sleep_until(now + timeout)`` raced against ``aw``, so on a
+    :class:`FakeClock` it expires when the test advances time past it, never in real time.
+    On a time-out (or if the caller is cancelled) ``aw`` is cancelled, as asyncio's does.
+    """
+    inner = asyncio.ensure_future(aw)
+    if inner.done():
+        return inner.result()
+    timer = asyncio.ensure_future(clock.sleep_until(clock.now() + timeout))
+    try:
+        await asyncio.wait((inner, timer), return_when=asyncio.FIRST_COMPLETED)
+    except BaseException:
+        inner.cancel()
+        raise
+    finally:
+        timer.cancel()
+    if inner.done():
+        return inner.result()
+    inner.cancel()
+    raise TimeoutError(f"no result within {timeout:g} s")
 
 
 async def settle(rounds: int = 20) -> None:

@@ -17,20 +17,13 @@ with the reason logged; nothing is fire-and-forget):
   report, and ``--auto-engage``;
 * **stop**: waits for SIGINT/SIGTERM.
 
-States (STATUSTEXT on every change, and the ``on_state`` hook for systemd's STATUS=)::
+The engagement decision is :mod:`.engagement`'s pure state machine; the start-up
+conversation :mod:`.session`; the run log :mod:`.runlog`; the exit report :mod:`.report`.
+Every wait goes through the injected :class:`usv_companion.clock.Clock`.
 
-    WAITING_LINK --vehicle heard--> READY --armed, in the output's mode--> ENGAGED
-    ENGAGED --telemetry older than --telemetry-timeout--> FAILSAFE --fresh again--> ENGAGED
-    ENGAGED/FAILSAFE --mode changed away or disarmed--> READY     (never fight the operator)
-    ENGAGED --end of an open path--> DONE                          (neutral or HOLD, per mission)
-    any --nothing from the vehicle for --link-timeout--> WAITING_LINK   (stop sending)
-
-In FAILSAFE the daemon sends neutral set-points; in WAITING_LINK it sends none, so the
-vehicle's own override timeout (RC_OVERRIDE_TIME) or guided timeout takes over. A mode change
-away from the output's mode releases the RC channels at once (RC_CHANNELS_OVERRIDE with 0 on
-ch1/ch3, ``GCS_Common.cpp``), so the last override does not linger. Engagement happens whenever
-the vehicle is armed and in the output's mode with fresh telemetry and the start-up checks
-passed; to hand control back after taking over, the operator switches back to that mode.
+A mode change away from the output's mode releases the RC channels at once
+(RC_CHANNELS_OVERRIDE with 0 on ch1/ch3, ``GCS_Common.cpp``), so the last override does not
+linger.
 
 guided-rate: the vehicle's own speed and turn-rate loops (Rover's GUIDED,
 ``set_desired_turn_rate_and_speed``) take u_d and the yaw-rate reference r_d of
@@ -40,107 +33,42 @@ guided-rate: the vehicle's own speed and turn-rate loops (Rover's GUIDED,
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import csv
-import enum
 import json
 import logging
 import math
-import queue
 import signal
-import threading
 import time
-from collections import Counter
 from collections.abc import Callable, Coroutine
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol
 
-from .clock import Clock, Histogram, MonotonicClock, Tick, Ticker
-from .columns import DAEMON_COLUMNS, LOG_COLUMNS, OBSERVER_COLUMNS
-from .controller import Controller, VesselState
-from .current_observer import CurrentObserver
-from .errors import LinkError, UsvError
-from .guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
-from .mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
-from .mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
-from .mavlink.telemetry import Telemetry, VehicleState
-from .mission.model import Mission
-from .predict import InputHistory, predict
-from .vessel import VesselModel
+from ..clock import Clock, MonotonicClock, Tick, Ticker
+from ..columns import OBSERVER_COLUMNS
+from ..controller import Controller, VesselState
+from ..current_observer import CurrentObserver
+from ..errors import LinkError
+from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
+from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
+from ..mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
+from ..mavlink.telemetry import Telemetry, VehicleState
+from ..mission.model import Mission
+from ..predict import InputHistory, predict
+from ..vessel import VesselModel
+from .engagement import Conditions, State, next_state
+from .report import RunStats, format_report, report
+from .requests import Requests
+from .runlog import RunLog
+from .session import Session
 
 log = logging.getLogger("usv_companion.daemon")
 
 COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 HEARTBEAT_PERIOD_S = 1.0
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
-RATE_WINDOW_S = 2.0  # telemetry rates are measured over this window after they are requested
-REQUEST_TIMEOUT_S = 0.5  # one COMMAND_LONG / PARAM_REQUEST_READ attempt (s)
-REQUEST_RETRIES = 4
-AUTO_ENGAGE_PERIOD_S = 1.5  # between --auto-engage attempts (s)
-AUTO_ENGAGE_ATTEMPTS = 8
-FALLBACK_RATES_HZ = (50.0, 40.0, 25.0, 20.0, 10.0, 5.0, 2.0, 1.0)
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
 
-# Streams the daemon steers by, by MAVLink message id.
-STREAMS: dict[str, int] = {
-    "ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
-    "GLOBAL_POSITION_INT": mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-    "LOCAL_POSITION_NED": mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-}
-CSV_COLUMNS: tuple[str, ...] = (*LOG_COLUMNS, *DAEMON_COLUMNS)
 
-
-class State(enum.Enum):
-    WAITING_LINK = "WAITING_LINK"
-    READY = "READY"
-    ENGAGED = "ENGAGED"
-    DONE = "DONE"
-    FAILSAFE = "FAILSAFE"
-
-
-# --------------------------------------------------------------------------- the state machine
-
-
-@dataclass(frozen=True)
-class Conditions:
-    """What the engagement decision looks at, at one instant."""
-
-    link_up: bool  # the vehicle was heard within the link timeout
-    fresh: bool  # the last good state is younger than the telemetry timeout
-    blocker: str | None  # why engaging is not allowed now (start-up not done, GCS sysid, ...)
-    armed: bool
-    mode_ok: bool  # the vehicle is in the output's mode
-    mode: str  # the vehicle's mode, for messages
-    done: bool  # the mission has ended
-
-
-def next_state(current: State, c: Conditions) -> tuple[State, str]:
-    """The engagement state machine (see the module docstring). Returns (state, reason)."""
-    if not c.link_up:
-        return State.WAITING_LINK, "no message from the vehicle"
-    if current is State.WAITING_LINK:
-        return (State.DONE if c.done else State.READY), "vehicle heard"
-    if current is State.DONE:
-        return State.DONE, ""
-    if current in (State.ENGAGED, State.FAILSAFE):
-        if not c.armed:
-            return State.READY, "vehicle disarmed"
-        if not c.mode_ok:
-            return State.READY, f"operator took over (mode {c.mode})"
-        if c.done:
-            return State.DONE, "end of mission"
-        if current is State.ENGAGED and not c.fresh:
-            return State.FAILSAFE, "telemetry timeout"
-        if current is State.FAILSAFE and c.fresh:
-            return State.ENGAGED, "telemetry back"
-        return current, ""
-    # READY
-    if c.blocker is None and c.fresh and c.armed and c.mode_ok and not c.done:
-        return State.ENGAGED, f"armed in {c.mode}"
-    return State.READY, ""
-
-
-# --------------------------------------------------------------------------- hooks and report
+# --------------------------------------------------------------------------- hooks
 
 
 @dataclass
@@ -169,141 +97,14 @@ class DaemonHooks:
     configure_link: Callable[[Link], None] | None = None
 
 
-@dataclass
-class RunStats:
-    """What the daemon measured, for the exit report."""
+class MessageConsumer(Protocol):
+    """Something the receive task offers every message from the vehicle to (a mission
+    exchange, see :mod:`.session`); ``on_message`` is True when it took the message."""
 
-    telemetry_age: Histogram = field(default_factory=Histogram)  # s, at each tick
-    send_latency: Histogram = field(default_factory=Histogram)  # tick start -> written (s)
-    setpoints: int = 0
-    neutral_setpoints: int = 0
-    transitions: Counter[str] = field(default_factory=Counter)
-    rx_dropped: int = 0
+    def on_message(self, msg: MAVMessage) -> bool: ...
 
 
-def _ms(v: float | None) -> str:
-    return "-" if v is None else f"{1e3 * v:.3f} ms"
-
-
-# --------------------------------------------------------------------------- requests
-
-
-class Requests:
-    """COMMAND_LONG with COMMAND_ACK, and PARAM_REQUEST_READ with PARAM_VALUE, with retries."""
-
-    def __init__(self, send: Callable[[MAVMessage], None]) -> None:
-        self._send = send
-        self._acks: dict[int, list[asyncio.Future[int]]] = {}
-        self._params: dict[str, list[asyncio.Future[float]]] = {}
-
-    def on_message(self, msg: MAVMessage) -> None:
-        mtype = msg.get_type()
-        if mtype == "COMMAND_ACK":
-            if msg.result == mavlink2.MAV_RESULT_IN_PROGRESS:
-                return
-            for fut in self._acks.pop(int(msg.command), []):
-                if not fut.done():
-                    fut.set_result(int(msg.result))
-        elif mtype == "PARAM_VALUE":
-            name = str(msg.param_id).rstrip("\x00")
-            for pfut in self._params.pop(name, []):
-                if not pfut.done():
-                    pfut.set_result(float(msg.param_value))
-
-    async def command(
-        self,
-        target: tuple[int, int],
-        command: int,
-        params: tuple[float, ...] = (),
-        timeout: float = REQUEST_TIMEOUT_S,
-        retries: int = REQUEST_RETRIES,
-    ) -> int | None:
-        """Send a COMMAND_LONG until it is acknowledged; the MAV_RESULT, or None on timeout."""
-        p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
-        loop = asyncio.get_running_loop()
-        for attempt in range(retries):
-            fut: asyncio.Future[int] = loop.create_future()
-            self._acks.setdefault(command, []).append(fut)
-            self._send(
-                mavlink2.MAVLink_command_long_message(target[0], target[1], command, attempt, *p)
-            )
-            try:
-                return await asyncio.wait_for(fut, timeout)
-            except TimeoutError:
-                continue
-        return None
-
-    async def param(
-        self,
-        target: tuple[int, int],
-        name: str,
-        timeout: float = REQUEST_TIMEOUT_S,
-        retries: int = REQUEST_RETRIES,
-    ) -> float | None:
-        """Read one parameter; None when the vehicle never answers (it does not have it)."""
-        loop = asyncio.get_running_loop()
-        for _ in range(retries):
-            fut: asyncio.Future[float] = loop.create_future()
-            self._params.setdefault(name, []).append(fut)
-            self._send(
-                mavlink2.MAVLink_param_request_read_message(
-                    target[0], target[1], name.encode("ascii"), -1
-                )
-            )
-            try:
-                return await asyncio.wait_for(fut, timeout)
-            except TimeoutError:
-                continue
-        return None
-
-
-# --------------------------------------------------------------------------- CSV run log
-
-
-class CsvLog:
-    """The run log, written by a thread so file I/O never blocks the event loop."""
-
-    def __init__(self, path: str, extra: tuple[str, ...] = ()) -> None:
-        """``extra``: columns after telemetry_age (the observer's estimate)."""
-        self.path = path
-        self._n_extra = len(extra)
-        try:
-            self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
-        except OSError as exc:
-            raise UsvError(f"cannot write the run log {path}: {exc.strerror}") from None
-        self._writer = csv.writer(self._file)
-        self._writer.writerow((*CSV_COLUMNS, *extra))
-        self._queue: queue.SimpleQueue[tuple[float, ...] | None] = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, name="csv-log", daemon=True)
-        self._thread.start()
-        self.rows = 0
-
-    def write(self, row: tuple[float, ...]) -> None:
-        self._queue.put(row)
-        self.rows += 1
-
-    def _run(self) -> None:
-        while True:
-            row = self._queue.get()
-            if row is None:
-                break
-            # wall time needs microseconds of a 1.8e9 s epoch: fixed point, not 9 digits
-            main = row[: len(row) - self._n_extra]
-            *values, wall, age = main
-            self._writer.writerow(
-                [
-                    *(f"{v:.9g}" for v in values),
-                    f"{wall:.6f}",
-                    f"{age:.6f}",
-                    *(f"{v:.9g}" for v in row[len(main) :]),
-                ]
-            )
-        self._file.flush()
-        self._file.close()
-
-    def close(self, timeout: float = 0.5) -> None:
-        self._queue.put(None)
-        self._thread.join(timeout)
+LinkFactory = Callable[[Endpoint, int, int, Callable[[MAVMessage, float], None], Clock], Link]
 
 
 class _Stop(Exception):
@@ -323,6 +124,8 @@ class Daemon:
     vessel : the hull model (prediction, allocation, control law).
     clock : the time source of the control loop.
     hooks : see :class:`DaemonHooks`.
+    link_factory : makes the link, ``(endpoint, sysid, compid, on_message, clock) -> Link``;
+        :class:`usv_companion.mavlink.link.Link` by default (tests pass an in-memory one).
     """
 
     def __init__(
@@ -332,8 +135,10 @@ class Daemon:
         vessel: VesselModel,
         clock: Clock | None = None,
         hooks: DaemonHooks | None = None,
+        link_factory: LinkFactory | None = None,
     ) -> None:
         self.cfg = settings
+        self._link_factory: LinkFactory = link_factory or Link
         self.mission = mission
         self.vessel = vessel
         self.clock = clock or MonotonicClock()
@@ -347,7 +152,9 @@ class Daemon:
         self.ticker = Ticker(self.clock, self.period, on_tick=self._on_tick)
         self.link: Link | None = None
         self.encoder: SetpointEncoder | None = None
-        self.requests = Requests(self._queue_message)
+        self.requests = Requests(self._queue_message, self.clock)
+        self.session = Session(self)
+        self.consumers: list[MessageConsumer] = []  # offered every message before the rest
         self.controller = Controller(
             vessel, mission.path, mission.guidance, mission.gains, mission.speeds.at, mission.s0
         )
@@ -367,20 +174,14 @@ class Daemon:
         self.last_vehicle_t: float | None = None
         self.stop_reason = "stopped"
         self.exit_code = 0
-        self.rates_asked: dict[str, str] = {}
-        self.rates_received: dict[str, float] = {}
-        self.csv: CsvLog | None = None
+        self.csv: RunLog | None = None
         self._rx: asyncio.Queue[tuple[MAVMessage, float]] | None = None
         self._tx: asyncio.Queue[tuple[MAVMessage, float | None]] | None = None
         self._stop_event: asyncio.Event | None = None
-        self._vehicle_event: asyncio.Event | None = None
-        self._home_event: asyncio.Event | None = None
-        self._lost_event: asyncio.Event | None = None
         self._tg: asyncio.TaskGroup | None = None
         self._last_s_dot = 0.0
         self._last_status_t = -math.inf
         self._status_period = 1.0 / settings.status_rate
-        self._ready_announced = False
         self._release_pending = False
 
     # ------------------------------------------------------------------ small helpers
@@ -431,16 +232,15 @@ class Daemon:
         self._rx = asyncio.Queue(maxsize=RX_QUEUE_MAX)
         self._tx = asyncio.Queue()
         self._stop_event = asyncio.Event()
-        self._vehicle_event = asyncio.Event()
-        self._home_event = asyncio.Event()
-        self._lost_event = asyncio.Event()
         self.t_start = self.clock.now()
-        self.link = Link(self.endpoint, self.cfg.sysid, COMPONENT_ID, self._on_message, self.clock)
+        self.link = self._link_factory(
+            self.endpoint, self.cfg.sysid, COMPONENT_ID, self._on_message, self.clock
+        )
         if self.hooks.configure_link is not None:
             self.hooks.configure_link(self.link)
         await self.link.open()
         if self.cfg.log:
-            self.csv = CsvLog(self.cfg.log, OBSERVER_COLUMNS if self.observer else ())
+            self.csv = RunLog(self.cfg.log, OBSERVER_COLUMNS if self.observer else ())
         log.info(
             "usv-companion run: mission %s, vessel %s, output %s at %g Hz, sysid %d, "
             "telemetry timeout %g s",
@@ -471,7 +271,7 @@ class Daemon:
                 tg.create_task(self._receive_task(), name="receive")
                 tg.create_task(self._send_task(), name="send")
                 tg.create_task(self._heartbeat_task(), name="heartbeat")
-                tg.create_task(self._session_task(), name="session")
+                tg.create_task(self.session.run(), name="session")
                 tg.create_task(self.ticker.run(self._tick), name="tick")
         except* _Stop:
             pass
@@ -557,6 +357,9 @@ class Daemon:
         if not known and tel.target_system is not None:
             self._vehicle_identified()
         self.last_vehicle_t = t
+        for consumer in self.consumers:
+            if consumer.on_message(msg):
+                return
         mtype = msg.get_type()
         if mtype in ("COMMAND_ACK", "PARAM_VALUE"):
             self.requests.on_message(msg)
@@ -565,10 +368,10 @@ class Daemon:
             log.info("vehicle says: %s", msg.text)
             return
         kind = tel.update(msg, t)
-        if kind == "status" and self._vehicle_event is not None:
-            self._vehicle_event.set()
-        elif kind == "home" and self._home_event is not None:
-            self._home_event.set()
+        if kind == "status":
+            self.session.on_status()
+        elif kind == "home":
+            self.session.on_home()
 
     def _vehicle_identified(self) -> None:
         tel = self.telemetry
@@ -608,173 +411,7 @@ class Daemon:
             )
             if self.hooks.on_heartbeat is not None:
                 self.hooks.on_heartbeat()
-            await asyncio.sleep(HEARTBEAT_PERIOD_S)
-
-    # ------------------------------------------------------------------ start-up session
-
-    async def _session_task(self) -> None:
-        assert self._vehicle_event is not None
-        first = True
-        while True:
-            await self._vehicle_event.wait()
-            if not first:
-                log.info("vehicle back: requesting its streams again")
-            await self._setup(first)
-            first = False
-            self._vehicle_event.clear()
-            if self.cfg.auto_engage:
-                await self._auto_engage()
-            # wait for the link to drop, then set up again when the vehicle is back
-            assert self._lost_event is not None
-            await self._lost_event.wait()
-            self._lost_event.clear()
-            self._vehicle_event.clear()
-
-    async def _setup(self, first: bool) -> None:
-        assert self._home_event is not None
-        if first:
-            if self.telemetry.frame is None:
-                await self._wait_home()
-            else:
-                log.info(
-                    "local origin: mission origin %.7f, %.7f",
-                    self.telemetry.frame.lat0_deg,
-                    self.telemetry.frame.lon0_deg,
-                )
-            self.blocker = await self._check_gcs_sysid()
-            if self.blocker is not None:
-                log.error("refusing to engage: %s", self.blocker)
-                self.statustext("USV refuses: GCS sysid mismatch", mavlink2.MAV_SEVERITY_ERROR)
-        await self._request_rates()
-        if first and self.hooks.on_ready is not None and not self._ready_announced:
-            self._ready_announced = True
-            self.hooks.on_ready()
-        self.spawn(self._measure_rates(), "rates")
-
-    async def _wait_home(self) -> None:
-        assert self._home_event is not None
-        log.info("local origin: waiting for the vehicle's HOME_POSITION")
-        while self.telemetry.frame is None:
-            await self.requests.command(
-                self.target,
-                mavlink2.MAV_CMD_REQUEST_MESSAGE,
-                (mavlink2.MAVLINK_MSG_ID_HOME_POSITION,),
-            )
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._home_event.wait(), 2.0)
-        frame = self.telemetry.frame
-        log.info("local origin: vehicle home %.7f, %.7f", frame.lat0_deg, frame.lon0_deg)
-
-    async def _check_gcs_sysid(self) -> str | None:
-        """Why engaging is refused because of MAV_GCS_SYSID (None: it matches or is not needed).
-
-        Current ArduPilot has MAV_GCS_SYSID and MAV_GCS_SYSID_HI (libraries/GCS_MAVLink/GCS.cpp:
-        a sysid in [MAV_GCS_SYSID, MAV_GCS_SYSID_HI] counts as a GCS when HI >= MAV_GCS_SYSID);
-        releases before it have SYSID_MYGCS (one value). Both are tried.
-        """
-        assert self.encoder is not None
-        if not self.encoder.spec.needs_gcs_sysid:
-            return None
-        if not self.cfg.check_gcs_sysid:
-            log.warning("MAV_GCS_SYSID check disabled by configuration")
-            return None
-        name = "MAV_GCS_SYSID"
-        value = await self.requests.param(self.target, name)
-        high: float | None = None
-        if value is None:
-            name = "SYSID_MYGCS"
-            value = await self.requests.param(self.target, name)
-        else:
-            high = await self.requests.param(self.target, "MAV_GCS_SYSID_HI")
-        ours = self.cfg.sysid
-        if value is None:
-            return (
-                "cannot read MAV_GCS_SYSID (or SYSID_MYGCS) from the vehicle, so it may ignore "
-                f"{self.cfg.output} set-points from sysid {ours}; check the link, or set "
-                "check_gcs_sysid: false if you know they match"
-            )
-        low = int(value)
-        accepted = ours == low or (high is not None and high >= low and low <= ours <= high)
-        if accepted:
-            log.info("%s is %d: set-points from sysid %d are accepted", name, low, ours)
-            return None
-        span = f"{low}" if high is None or high < low else f"{low}..{int(high)}"
-        return (
-            f"the vehicle's {name} is {span} but this daemon's sysid is {ours}; ArduPilot "
-            f"ignores RC_CHANNELS_OVERRIDE and MANUAL_CONTROL from other systems. Set "
-            f"{name}={ours} on the vehicle, or run with --sysid {low}"
-        )
-
-    async def _request_rates(self) -> None:
-        want = self.cfg.telemetry_rate or self.cfg.rate
-        for name, msg_id in STREAMS.items():
-            candidates = [want] + [r for r in FALLBACK_RATES_HZ if r < want]
-            outcome = "no answer"
-            for rate in candidates:
-                result = await self.requests.command(
-                    self.target,
-                    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
-                    (msg_id, 1e6 / rate),
-                )
-                if result == mavlink2.MAV_RESULT_ACCEPTED:
-                    outcome = f"{rate:g} Hz" + ("" if rate == want else f" (asked {want:g})")
-                    break
-                if result in (
-                    mavlink2.MAV_RESULT_DENIED,
-                    mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
-                ):
-                    outcome = f"denied {rate:g} Hz"
-                    continue
-                outcome = "no answer" if result is None else f"result {result}"
-                break
-            self.rates_asked[name] = outcome
-            log.info("stream %s: granted %s", name, outcome)
-
-    async def _measure_rates(self) -> None:
-        before = Counter(self.telemetry.received)
-        t0 = self.clock.now()
-        await asyncio.sleep(RATE_WINDOW_S)
-        span = self.clock.now() - t0
-        after = self.telemetry.received
-        self.rates_received = {k: (after[k] - before[k]) / span for k in STREAMS}
-        log.info(
-            "telemetry rates received: %s",
-            ", ".join(f"{k} {v:.1f} Hz" for k, v in self.rates_received.items()),
-        )
-
-    async def _auto_engage(self) -> None:
-        """Ask for the output's mode and for arming until engaged (never after a takeover)."""
-        assert self.encoder is not None
-        spec = self.encoder.spec
-        attempts = 0
-        while attempts < AUTO_ENGAGE_ATTEMPTS:
-            if self.engaged_once or self.taken_over or self.blocker is not None:
-                return
-            status = self.telemetry.status
-            fresh = self.conditions(self.clock.now()).fresh
-            if self.state is not State.READY or status is None or not fresh:
-                await asyncio.sleep(0.1)  # not ready to ask yet: wait for the next heartbeat
-                continue
-            attempts += 1
-            if status.custom_mode != spec.mode:
-                log.info("auto-engage: asking for mode %s", spec.mode_name)
-                result = await self.requests.command(
-                    self.target,
-                    mavlink2.MAV_CMD_DO_SET_MODE,
-                    (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, spec.mode),
-                )
-                if result != mavlink2.MAV_RESULT_ACCEPTED:
-                    log.warning("auto-engage: mode %s refused (%s)", spec.mode_name, result)
-            if not status.armed:
-                log.info("auto-engage: asking to arm")
-                result = await self.requests.command(
-                    self.target, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,)
-                )
-                if result != mavlink2.MAV_RESULT_ACCEPTED:
-                    log.warning("auto-engage: arming refused (%s)", result)
-            await asyncio.sleep(AUTO_ENGAGE_PERIOD_S)
-        if not self.engaged_once:
-            log.error("auto-engage: gave up after %d attempts", AUTO_ENGAGE_ATTEMPTS)
+            await self.clock.sleep_until(self.clock.now() + HEARTBEAT_PERIOD_S)
 
     def spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> None:
         """Run a coroutine as a task of the service's TaskGroup (its failure stops the service)."""
@@ -782,14 +419,6 @@ class Daemon:
             coro.close()
             return
         self._tg.create_task(coro, name=name)
-
-    async def _request_hold(self) -> None:
-        result = await self.requests.command(
-            self.target,
-            mavlink2.MAV_CMD_DO_SET_MODE,
-            (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mavlink2.ROVER_MODE_HOLD),
-        )
-        log.info("end of mission: HOLD %s", "accepted" if result == 0 else f"result {result}")
 
     # ------------------------------------------------------------------ the control tick
 
@@ -865,10 +494,10 @@ class Daemon:
         if old in (State.ENGAGED, State.FAILSAFE, State.DONE) and new is State.READY:
             self.taken_over = True
             self._release_pending = True  # hand the sticks back at once
-        if new is State.WAITING_LINK and self._lost_event is not None:
-            self._lost_event.set()
+        if new is State.WAITING_LINK:
+            self.session.on_link_lost()
         if new is State.DONE and self.mission.end == "hold":
-            self.spawn(self._request_hold(), "hold")
+            self.spawn(self.session.request_hold(), "hold")
 
     def _engage(self, now: float) -> None:
         """Start (or restart after a takeover) following the path."""
@@ -986,78 +615,8 @@ class Daemon:
     # ------------------------------------------------------------------ the report
 
     def report(self) -> dict[str, Any]:
-        st = self.ticker.stats
-        rejected = Counter(self.telemetry.rejected)
-        if self.link is not None:
-            for key in ("truncated frame", "parser error"):
-                if self.link.stats[key]:
-                    rejected[key] += self.link.stats[key]
-        if self.stats.rx_dropped:
-            rejected["receive queue full"] += self.stats.rx_dropped
-        return {
-            "stop_reason": self.stop_reason,
-            "exit_code": self.exit_code,
-            "final_state": self.state.value,
-            "ticks": st.ticks,
-            "loop_rate_hz": st.rate_hz,
-            "target_rate_hz": self.cfg.rate,
-            "skipped_ticks": st.skipped,
-            "late_ticks": st.late,
-            "tick_jitter_s": st.jitter.summary(),
-            "tick_work_s": st.work.summary(),
-            "send_latency_s": self.stats.send_latency.summary(),
-            "telemetry_age_s": self.stats.telemetry_age.summary(),
-            "setpoints": self.stats.setpoints,
-            "neutral_setpoints": self.stats.neutral_setpoints,
-            "transitions": dict(self.stats.transitions),
-            "streams_granted": dict(self.rates_asked),
-            "telemetry_rates_hz": dict(self.rates_received),
-            "rejected": dict(rejected),
-            "rejected_total": sum(rejected.values()),
-            "received": dict(self.telemetry.received),
-            "link": dict(self.link.stats) if self.link is not None else {},
-            "csv_rows": self.csv.rows if self.csv is not None else 0,
-            "current_estimate_m_s": (
-                [float(v) for v in self.observer_state[2:]] if self.observer_state else None
-            ),
-        }
-
-
-def format_report(r: dict[str, Any]) -> list[str]:
-    """The exit report as lines of text."""
-    rate = r["loop_rate_hz"]
-    jit, age, lat = r["tick_jitter_s"], r["telemetry_age_s"], r["send_latency_s"]
-    rej = r["rejected"]
-    lines = [
-        f"exit: {r['stop_reason']} (state {r['final_state']})",
-        f"loop rate: {rate:.2f} Hz (target {r['target_rate_hz']:g} Hz), {r['ticks']} ticks, "
-        f"{r['skipped_ticks']} skipped, {r['late_ticks']} late"
-        if rate is not None
-        else f"loop rate: - ({r['ticks']} ticks)",
-        f"tick jitter: p50 {_ms(jit['p50'])}, p99 {_ms(jit['p99'])}, max {_ms(jit['max'])}",
-        f"tick to set-point sent: p50 {_ms(lat['p50'])}, p99 {_ms(lat['p99'])}",
-        f"telemetry age: p50 {_ms(age['p50'])}, p99 {_ms(age['p99'])}",
-        "telemetry rates: "
-        + (", ".join(f"{k} {v:.1f} Hz" for k, v in r["telemetry_rates_hz"].items()) or "-"),
-        f"rejected messages: {r['rejected_total']}"
-        + (
-            " ("
-            + ", ".join(f"{k} {v}" for k, v in sorted(rej.items(), key=lambda kv: -kv[1]))
-            + ")"
-            if rej
-            else ""
-        ),
-        f"set-points sent: {r['setpoints']} ({r['neutral_setpoints']} neutral)",
-    ]
-    est = r.get("current_estimate_m_s")
-    if est is not None:
-        speed = math.hypot(est[0], est[1])
-        towards = math.degrees(math.atan2(est[1], est[0])) % 360.0
-        lines.append(
-            f"current estimate: {speed:.3f} m/s towards {towards:.0f} deg "
-            f"(N {est[0]:+.3f}, E {est[1]:+.3f} m/s)"
-        )
-    return lines
+        """The exit report (see :mod:`.report`)."""
+        return report(self)
 
 
 async def run_daemon(

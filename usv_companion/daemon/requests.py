@@ -1,0 +1,87 @@
+"""Requests to the vehicle that wait for an answer: COMMAND_LONG -> COMMAND_ACK, and
+PARAM_REQUEST_READ -> PARAM_VALUE, each retried a few times.
+
+Every wait is on the injected :class:`usv_companion.clock.Clock` (``clock.wait_for``), so a test
+on :class:`usv_companion.clock.FakeClock` runs the retries without sleeping.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+
+from ..clock import Clock, wait_for
+from ..mavlink.link import MAVMessage, mavlink2
+
+REQUEST_TIMEOUT_S = 0.5  # one COMMAND_LONG / PARAM_REQUEST_READ attempt (s)
+REQUEST_RETRIES = 4
+
+
+class Requests:
+    """COMMAND_LONG with COMMAND_ACK, and PARAM_REQUEST_READ with PARAM_VALUE, with retries."""
+
+    def __init__(self, send: Callable[[MAVMessage], None], clock: Clock) -> None:
+        self._send = send
+        self._clock = clock
+        self._acks: dict[int, list[asyncio.Future[int]]] = {}
+        self._params: dict[str, list[asyncio.Future[float]]] = {}
+
+    def on_message(self, msg: MAVMessage) -> None:
+        mtype = msg.get_type()
+        if mtype == "COMMAND_ACK":
+            if msg.result == mavlink2.MAV_RESULT_IN_PROGRESS:
+                return
+            for fut in self._acks.pop(int(msg.command), []):
+                if not fut.done():
+                    fut.set_result(int(msg.result))
+        elif mtype == "PARAM_VALUE":
+            name = str(msg.param_id).rstrip("\x00")
+            for pfut in self._params.pop(name, []):
+                if not pfut.done():
+                    pfut.set_result(float(msg.param_value))
+
+    async def command(
+        self,
+        target: tuple[int, int],
+        command: int,
+        params: tuple[float, ...] = (),
+        timeout: float = REQUEST_TIMEOUT_S,
+        retries: int = REQUEST_RETRIES,
+    ) -> int | None:
+        """Send a COMMAND_LONG until it is acknowledged; the MAV_RESULT, or None on timeout."""
+        p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
+        loop = asyncio.get_running_loop()
+        for attempt in range(retries):
+            fut: asyncio.Future[int] = loop.create_future()
+            self._acks.setdefault(command, []).append(fut)
+            self._send(
+                mavlink2.MAVLink_command_long_message(target[0], target[1], command, attempt, *p)
+            )
+            try:
+                return await wait_for(self._clock, fut, timeout)
+            except TimeoutError:
+                continue
+        return None
+
+    async def param(
+        self,
+        target: tuple[int, int],
+        name: str,
+        timeout: float = REQUEST_TIMEOUT_S,
+        retries: int = REQUEST_RETRIES,
+    ) -> float | None:
+        """Read one parameter; None when the vehicle never answers (it does not have it)."""
+        loop = asyncio.get_running_loop()
+        for _ in range(retries):
+            fut: asyncio.Future[float] = loop.create_future()
+            self._params.setdefault(name, []).append(fut)
+            self._send(
+                mavlink2.MAVLink_param_request_read_message(
+                    target[0], target[1], name.encode("ascii"), -1
+                )
+            )
+            try:
+                return await wait_for(self._clock, fut, timeout)
+            except TimeoutError:
+                continue
+        return None

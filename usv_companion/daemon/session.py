@@ -1,0 +1,255 @@
+"""Start-up with the vehicle, once it is heard: the local origin, the MAV_GCS_SYSID check, the
+stream rates, the rates report, and ``--auto-engage``; again (streams only) after a link loss.
+
+Every wait goes through the daemon's injected clock (:func:`usv_companion.clock.wait_for`,
+``clock.sleep_until``), so the whole session runs on a :class:`usv_companion.clock.FakeClock`
+in tests.
+
+The vehicle's mission (``run --mission vehicle``) belongs here too, before READY: a mission
+exchange (``usv_companion.mission.exchange.MissionExchange``, sans-IO, sending through
+:meth:`Daemon.queue_message`) is added to :attr:`Daemon.consumers`, so the receive task hands
+it every mission-protocol message, and its ``download()`` is awaited in :meth:`Session.setup`
+before the GCS sysid check. Until that exchange exists the command line downloads the mission
+before the service starts (``usv_companion.commands.run.load_run_mission``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections import Counter
+from typing import TYPE_CHECKING
+
+from ..clock import wait_for
+from ..mavlink.link import mavlink2
+from .engagement import State
+
+if TYPE_CHECKING:
+    from .service import Daemon
+
+log = logging.getLogger("usv_companion.daemon")
+
+RATE_WINDOW_S = 2.0  # telemetry rates are measured over this window after they are requested
+HOME_WAIT_S = 2.0  # between HOME_POSITION requests (s)
+AUTO_ENGAGE_PERIOD_S = 1.5  # between --auto-engage attempts (s)
+AUTO_ENGAGE_POLL_S = 0.1  # while not ready to ask yet (s)
+AUTO_ENGAGE_ATTEMPTS = 8
+FALLBACK_RATES_HZ = (50.0, 40.0, 25.0, 20.0, 10.0, 5.0, 2.0, 1.0)
+
+# Streams the daemon steers by, by MAVLink message id.
+STREAMS: dict[str, int] = {
+    "ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+    "GLOBAL_POSITION_INT": mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "LOCAL_POSITION_NED": mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+}
+
+
+class Session:
+    """The start-up conversation with the vehicle (see the module docstring).
+
+    The daemon's receive task calls :meth:`on_status`/:meth:`on_home`, its state machine
+    :meth:`on_link_lost`; :meth:`run` is the ``session`` task of the service.
+    """
+
+    def __init__(self, daemon: Daemon) -> None:
+        self.d = daemon
+        self.rates_asked: dict[str, str] = {}
+        self.rates_received: dict[str, float] = {}
+        self._vehicle = asyncio.Event()
+        self._home = asyncio.Event()
+        self._lost = asyncio.Event()
+        self._ready_announced = False
+
+    # ------------------------------------------------------------------ events from the daemon
+
+    def on_status(self) -> None:
+        """A HEARTBEAT of the vehicle arrived."""
+        self._vehicle.set()
+
+    def on_home(self) -> None:
+        """The vehicle's HOME_POSITION arrived."""
+        self._home.set()
+
+    def on_link_lost(self) -> None:
+        """The state machine went to WAITING_LINK."""
+        self._lost.set()
+
+    # ------------------------------------------------------------------ the session task
+
+    async def run(self) -> None:
+        first = True
+        while True:
+            await self._vehicle.wait()
+            if not first:
+                log.info("vehicle back: requesting its streams again")
+            await self.setup(first)
+            first = False
+            self._vehicle.clear()
+            if self.d.cfg.auto_engage:
+                await self.auto_engage()
+            # wait for the link to drop, then set up again when the vehicle is back
+            await self._lost.wait()
+            self._lost.clear()
+            self._vehicle.clear()
+
+    async def setup(self, first: bool) -> None:
+        d = self.d
+        if first:
+            if d.telemetry.frame is None:
+                await self.wait_home()
+            else:
+                log.info(
+                    "local origin: mission origin %.7f, %.7f",
+                    d.telemetry.frame.lat0_deg,
+                    d.telemetry.frame.lon0_deg,
+                )
+            d.blocker = await self.check_gcs_sysid()
+            if d.blocker is not None:
+                log.error("refusing to engage: %s", d.blocker)
+                d.statustext("USV refuses: GCS sysid mismatch", mavlink2.MAV_SEVERITY_ERROR)
+        await self.request_rates()
+        if first and d.hooks.on_ready is not None and not self._ready_announced:
+            self._ready_announced = True
+            d.hooks.on_ready()
+        d.spawn(self.measure_rates(), "rates")
+
+    async def wait_home(self) -> None:
+        d = self.d
+        log.info("local origin: waiting for the vehicle's HOME_POSITION")
+        while d.telemetry.frame is None:
+            await d.requests.command(
+                d.target,
+                mavlink2.MAV_CMD_REQUEST_MESSAGE,
+                (mavlink2.MAVLINK_MSG_ID_HOME_POSITION,),
+            )
+            with contextlib.suppress(TimeoutError):
+                await wait_for(d.clock, self._home.wait(), HOME_WAIT_S)
+        frame = d.telemetry.frame
+        log.info("local origin: vehicle home %.7f, %.7f", frame.lat0_deg, frame.lon0_deg)
+
+    async def check_gcs_sysid(self) -> str | None:
+        """Why engaging is refused because of MAV_GCS_SYSID (None: it matches or is not needed).
+
+        Current ArduPilot has MAV_GCS_SYSID and MAV_GCS_SYSID_HI (libraries/GCS_MAVLink/GCS.cpp:
+        a sysid in [MAV_GCS_SYSID, MAV_GCS_SYSID_HI] counts as a GCS when HI >= MAV_GCS_SYSID);
+        releases before it have SYSID_MYGCS (one value). Both are tried.
+        """
+        d = self.d
+        assert d.encoder is not None
+        if not d.encoder.spec.needs_gcs_sysid:
+            return None
+        if not d.cfg.check_gcs_sysid:
+            log.warning("MAV_GCS_SYSID check disabled by configuration")
+            return None
+        name = "MAV_GCS_SYSID"
+        value = await d.requests.param(d.target, name)
+        high: float | None = None
+        if value is None:
+            name = "SYSID_MYGCS"
+            value = await d.requests.param(d.target, name)
+        else:
+            high = await d.requests.param(d.target, "MAV_GCS_SYSID_HI")
+        ours = d.cfg.sysid
+        if value is None:
+            return (
+                "cannot read MAV_GCS_SYSID (or SYSID_MYGCS) from the vehicle, so it may ignore "
+                f"{d.cfg.output} set-points from sysid {ours}; check the link, or set "
+                "check_gcs_sysid: false if you know they match"
+            )
+        low = int(value)
+        accepted = ours == low or (high is not None and high >= low and low <= ours <= high)
+        if accepted:
+            log.info("%s is %d: set-points from sysid %d are accepted", name, low, ours)
+            return None
+        span = f"{low}" if high is None or high < low else f"{low}..{int(high)}"
+        return (
+            f"the vehicle's {name} is {span} but this daemon's sysid is {ours}; ArduPilot "
+            f"ignores RC_CHANNELS_OVERRIDE and MANUAL_CONTROL from other systems. Set "
+            f"{name}={ours} on the vehicle, or run with --sysid {low}"
+        )
+
+    async def request_rates(self) -> None:
+        d = self.d
+        want = d.cfg.telemetry_rate or d.cfg.rate
+        for name, msg_id in STREAMS.items():
+            candidates = [want] + [r for r in FALLBACK_RATES_HZ if r < want]
+            outcome = "no answer"
+            for rate in candidates:
+                result = await d.requests.command(
+                    d.target,
+                    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    (msg_id, 1e6 / rate),
+                )
+                if result == mavlink2.MAV_RESULT_ACCEPTED:
+                    outcome = f"{rate:g} Hz" + ("" if rate == want else f" (asked {want:g})")
+                    break
+                if result in (
+                    mavlink2.MAV_RESULT_DENIED,
+                    mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
+                ):
+                    outcome = f"denied {rate:g} Hz"
+                    continue
+                outcome = "no answer" if result is None else f"result {result}"
+                break
+            self.rates_asked[name] = outcome
+            log.info("stream %s: granted %s", name, outcome)
+
+    async def measure_rates(self) -> None:
+        d = self.d
+        before = Counter(d.telemetry.received)
+        t0 = d.clock.now()
+        await d.clock.sleep_until(t0 + RATE_WINDOW_S)
+        span = d.clock.now() - t0
+        after = d.telemetry.received
+        self.rates_received = {k: (after[k] - before[k]) / span for k in STREAMS}
+        log.info(
+            "telemetry rates received: %s",
+            ", ".join(f"{k} {v:.1f} Hz" for k, v in self.rates_received.items()),
+        )
+
+    async def auto_engage(self) -> None:
+        """Ask for the output's mode and for arming until engaged (never after a takeover)."""
+        d = self.d
+        assert d.encoder is not None
+        spec = d.encoder.spec
+        attempts = 0
+        while attempts < AUTO_ENGAGE_ATTEMPTS:
+            if d.engaged_once or d.taken_over or d.blocker is not None:
+                return
+            status = d.telemetry.status
+            fresh = d.conditions(d.clock.now()).fresh
+            if d.state is not State.READY or status is None or not fresh:
+                # not ready to ask yet: wait for the next heartbeat
+                await d.clock.sleep_until(d.clock.now() + AUTO_ENGAGE_POLL_S)
+                continue
+            attempts += 1
+            if status.custom_mode != spec.mode:
+                log.info("auto-engage: asking for mode %s", spec.mode_name)
+                result = await d.requests.command(
+                    d.target,
+                    mavlink2.MAV_CMD_DO_SET_MODE,
+                    (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, spec.mode),
+                )
+                if result != mavlink2.MAV_RESULT_ACCEPTED:
+                    log.warning("auto-engage: mode %s refused (%s)", spec.mode_name, result)
+            if not status.armed:
+                log.info("auto-engage: asking to arm")
+                result = await d.requests.command(
+                    d.target, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,)
+                )
+                if result != mavlink2.MAV_RESULT_ACCEPTED:
+                    log.warning("auto-engage: arming refused (%s)", result)
+            await d.clock.sleep_until(d.clock.now() + AUTO_ENGAGE_PERIOD_S)
+        if not d.engaged_once:
+            log.error("auto-engage: gave up after %d attempts", AUTO_ENGAGE_ATTEMPTS)
+
+    async def request_hold(self) -> None:
+        """At the end of a ``hold`` mission: ask the vehicle for HOLD."""
+        d = self.d
+        result = await d.requests.command(
+            d.target,
+            mavlink2.MAV_CMD_DO_SET_MODE,
+            (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mavlink2.ROVER_MODE_HOLD),
+        )
+        log.info("end of mission: HOLD %s", "accepted" if result == 0 else f"result {result}")
