@@ -1,8 +1,10 @@
-"""The daemon's safety behaviour against usv-sitl on 127.0.0.1: link loss, operator takeover,
-SIGTERM, a mismatched MAV_GCS_SYSID.
+"""The daemon's safety behaviour: link loss, operator takeover, SIGTERM, a mismatched
+MAV_GCS_SYSID, the end of a hold mission.
 
-What the daemon sends is read at the relay between it and the SITL, so every assertion is
-about bytes that really left the process.
+The timing logic runs in process on fake time against an in-memory vehicle that speaks real
+MAVLink bytes (:mod:`tests.support.fake_rig`); every assertion is about messages that reached
+the vehicle. SIGTERM is about the process, so that one runs ``usv-companion run`` against
+usv-sitl on 127.0.0.1, read at the relay between them.
 """
 
 from __future__ import annotations
@@ -13,10 +15,9 @@ from pathlib import Path
 import pytest
 
 from tests.support.companion import CASE2, companion_rig
+from tests.support.fake_rig import FakeRig, run_fake
 from usv_companion.mavlink.link import mavlink2
 from usv_companion.mavlink.setpoints import is_neutral
-
-pytestmark = [pytest.mark.loopback, pytest.mark.slow]
 
 
 def is_override(m: object) -> bool:
@@ -31,47 +32,55 @@ def is_steering(m: object) -> bool:
     return is_override(m) and not is_release(m) and not is_neutral(m)  # type: ignore[arg-type]
 
 
+def is_heartbeat(m: object) -> bool:
+    return m.get_type() == "HEARTBEAT"  # type: ignore[attr-defined]
+
+
 def test_link_loss_gives_a_neutral_set_point_within_half_a_second_then_resumes() -> None:
-    with companion_rig(
-        CASE2, "--auto-engage", "--telemetry-timeout", "0.3", "--link-timeout", "1.5"
-    ) as rig:
-        t0 = rig.wait_engaged()
-        rig.wait_until(t0 + 2.0)
-        relay, daemon = rig.relay, rig.daemon
-        mark = daemon.line_count()
-        t_cut = time.monotonic()
-        relay.cut = True
-        neutral = relay.wait_for(
-            "to_vehicle", lambda m: is_override(m) and is_neutral(m), 2.0, after=t_cut
+    async def scenario(rig: FakeRig) -> None:
+        t0 = await rig.wait_engaged()
+        await rig.run_until(t0 + 2.0)
+        vehicle = rig.vehicle
+        mark = rig.line_count()
+        t_cut = rig.clock.now()
+        last_telemetry = max(s.t for s in vehicle.sent)
+        vehicle.cut = True
+        neutral = await rig.wait_for(
+            lambda m: is_override(m) and is_neutral(m), 2.0, t_cut, "neutral set-point"
         )
         assert neutral.t - t_cut <= 0.5
-        daemon.wait_for_line("-> FAILSAFE: telemetry timeout", 2.0, start=mark)
+        t_fs, _ = await rig.wait_for_line("-> FAILSAFE: telemetry timeout", 2.0, start=mark)
+        # on time: the first tick after the newest sample got older than --telemetry-timeout
+        assert 0.3 < t_fs - last_telemetry <= 0.3 + 0.02 + 1e-9
+        assert neutral.t == pytest.approx(t_fs, abs=1e-9)
         # no link at all: it stops sending set-points (the vehicle's own timeout takes over),
         # while its heartbeat goes on
-        t_lost, _ = daemon.wait_for_line("-> WAITING_LINK", 3.0, start=mark)
-        hb = relay.wait_for(
-            "to_vehicle", lambda m: m.get_type() == "HEARTBEAT", 3.0, after=t_lost + 0.1
-        )
-        assert relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE", after=t_lost + 0.05) == []
+        t_lost, _ = await rig.wait_for_line("-> WAITING_LINK", 3.0, start=mark)
+        assert 1.5 < t_lost - last_telemetry <= 1.5 + 0.02 + 1e-9
+        hb = await rig.wait_for(is_heartbeat, 3.0, t_lost + 0.1, "heartbeat")
+        assert vehicle.seen("RC_CHANNELS_OVERRIDE", after=t_lost + 0.05) == []
         assert hb.msg.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
         assert hb.msg.get_srcComponent() == mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER
         # link back: it engages again without a restart and steers
-        mark = daemon.line_count()
-        t_back = time.monotonic()
-        relay.cut = False
-        daemon.wait_for_line("-> ENGAGED", 5.0, start=mark)
-        relay.wait_for("to_vehicle", is_steering, 2.0, after=t_back)
-        assert daemon.proc.poll() is None
+        mark = rig.line_count()
+        t_back = rig.clock.now()
+        vehicle.cut = False
+        await rig.wait_for_line("-> ENGAGED", 5.0, start=mark)
+        await rig.wait_for(is_steering, 2.0, t_back, "steering set-point")
+        assert not rig.task.done()
+
+    run_fake(CASE2, scenario, auto_engage=True, telemetry_timeout=0.3, link_timeout=1.5)
 
 
 def test_switching_the_vehicle_to_hold_disengages_and_the_overrides_stop() -> None:
-    with companion_rig(CASE2, "--auto-engage") as rig:
-        t0 = rig.wait_engaged()
-        rig.wait_until(t0 + 2.0)
-        relay, daemon = rig.relay, rig.daemon
-        mark = daemon.line_count()
+    async def scenario(rig: FakeRig) -> None:
+        t0 = await rig.wait_engaged()
+        await rig.run_until(t0 + 2.0)
+        vehicle = rig.vehicle
+        mark = rig.line_count()
         # the operator, as a second ground station, switches the boat to HOLD
-        relay.send_to_vehicle(
+        t_ack = rig.clock.now()
+        result = vehicle.operator_command(
             mavlink2.MAVLink_command_long_message(
                 1,
                 1,
@@ -86,32 +95,41 @@ def test_switching_the_vehicle_to_hold_disengages_and_the_overrides_stop() -> No
                 0,
             )
         )
-        ack = relay.wait_for(
-            "from_vehicle",
-            lambda m: m.get_type() == "COMMAND_ACK" and m.command == mavlink2.MAV_CMD_DO_SET_MODE,
-            3.0,
-        )
-        assert ack.msg.result == mavlink2.MAV_RESULT_ACCEPTED
-        t_dis, line = daemon.wait_for_line("-> READY", 3.0, start=mark)
+        assert result == mavlink2.MAV_RESULT_ACCEPTED
+        t_dis, line = await rig.wait_for_line("-> READY", 3.0, start=mark)
         assert "operator took over (mode HOLD)" in line
-        assert t_dis - ack.t < 1.5  # the next heartbeat tells it, within a period
+        assert t_dis - t_ack < 1.5  # the next heartbeat tells it, within a period
+        hb_hold = [
+            s
+            for s in vehicle.sent
+            if s.t >= t_ack
+            and is_heartbeat(s.msg)
+            and s.msg.custom_mode == mavlink2.ROVER_MODE_HOLD
+        ]
+        assert hb_hold and t_dis - hb_hold[0].t <= 0.02 + 1e-9  # the tick after that heartbeat
         # the sticks are handed back at once, then nothing more is sent
-        release = relay.wait_for("to_vehicle", is_release, 1.0, after=t_dis - 0.05)
-        relay.wait_for(
-            "to_vehicle", lambda m: m.get_type() == "HEARTBEAT", 3.0, after=release.t + 1.0
-        )
-        after = relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE", after=release.t + 0.001)
-        assert after == []
+        release = await rig.wait_for(is_release, 1.0, t_dis - 0.05, "release")
+        assert release.t - t_dis <= 0.02 + 1e-9
+        await rig.wait_for(is_heartbeat, 3.0, release.t + 1.0, "heartbeat")
+        assert vehicle.seen("RC_CHANNELS_OVERRIDE", after=release.t + 0.001) == []
         # and the daemon tells the operator
-        text = relay.wait_for(
-            "to_vehicle",
+        text = await rig.wait_for(
             lambda m: m.get_type() == "STATUSTEXT" and "READY" in m.text,
             1.0,
-            after=t_dis - 0.05,
+            t_dis - 0.05,
+            "STATUSTEXT",
         )
         assert "took over" in text.msg.text
+        # and it does not take the boat back on its own (auto-engage stops after a takeover)
+        await rig.run_until(rig.clock.now() + 5.0)
+        assert vehicle.mode == mavlink2.ROVER_MODE_HOLD
+        assert "READY -> ENGAGED" not in rig.log().split(line)[1]
+
+    run_fake(CASE2, scenario, auto_engage=True)
 
 
+@pytest.mark.loopback
+@pytest.mark.slow
 def test_sigterm_sends_a_neutral_set_point_and_exits_cleanly_within_a_second() -> None:
     with companion_rig(CASE2, "--auto-engage") as rig:
         t0 = rig.wait_engaged()
@@ -138,27 +156,34 @@ def test_sigterm_sends_a_neutral_set_point_and_exits_cleanly_within_a_second() -
 
 
 def test_a_mismatched_mav_gcs_sysid_is_refused_with_a_clear_message() -> None:
-    with companion_rig(CASE2, "--auto-engage", "--sysid", "42") as rig:
-        relay, daemon = rig.relay, rig.daemon
-        _, line = daemon.wait_for_line("refusing to engage", 20.0)
+    async def scenario(rig: FakeRig) -> None:
+        vehicle = rig.vehicle
+        _, line = await rig.wait_for_line("refusing to engage", 20.0)
         assert "MAV_GCS_SYSID is 255 but this daemon's sysid is 42" in line
         assert "Set MAV_GCS_SYSID=42 on the vehicle, or run with --sysid 255" in line
-        relay.wait_for(
-            "to_vehicle",
+        await rig.wait_for(
             lambda m: m.get_type() == "STATUSTEXT" and "refuses" in m.text,
             5.0,
+            -1.0,
+            "STATUSTEXT",
         )
-        # it does not arm the boat or steer it, and stays READY
-        t_line = time.monotonic()
-        relay.wait_for("to_vehicle", lambda m: m.get_type() == "HEARTBEAT", 3.0, after=t_line + 1.0)
-        assert relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE") == []
+        # it does not arm the boat or steer it, and stays READY (for longer than auto-engage
+        # would keep trying)
+        t_line = rig.clock.now()
+        await rig.wait_for(is_heartbeat, 3.0, t_line + 1.0, "heartbeat")
+        await rig.run_until(t_line + 15.0)
+        assert vehicle.seen("RC_CHANNELS_OVERRIDE") == []
         arm = [
             s
-            for s in relay.messages("to_vehicle", "COMMAND_LONG")
+            for s in vehicle.seen("COMMAND_LONG")
             if s.msg.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
         ]
         assert arm == []
-        assert "-> ENGAGED" not in daemon.log()
+        assert "-> ENGAGED" not in rig.log()
+        assert not vehicle.armed
+        assert rig.daemon.state.value == "READY"
+
+    run_fake(CASE2, scenario, auto_engage=True, sysid=42)
 
 
 HOLD_AT_END = """\
@@ -183,33 +208,36 @@ start:
 def test_at_the_end_of_a_hold_mission_the_vehicle_is_put_in_hold(tmp_path: Path) -> None:
     mission = tmp_path / "short-line-hold.yaml"
     mission.write_text(HOLD_AT_END, encoding="utf-8")
-    with companion_rig(mission, "--auto-engage") as rig:
-        rig.wait_engaged()
-        t_done, line = rig.daemon.wait_for_line("-> DONE", 30.0)
+
+    async def scenario(rig: FakeRig) -> None:
+        vehicle = rig.vehicle
+        await rig.wait_engaged()
+        t_done, line = await rig.wait_for_line("-> DONE", 30.0)
         assert "end of mission" in line
-        hold = rig.relay.wait_for(
-            "to_vehicle",
+        hold = await rig.wait_for(
             lambda m: (
                 m.get_type() == "COMMAND_LONG"
                 and m.command == mavlink2.MAV_CMD_DO_SET_MODE
                 and int(m.param2) == mavlink2.ROVER_MODE_HOLD
             ),
             3.0,
-            after=t_done - 0.05,
+            t_done - 0.05,
+            "DO_SET_MODE HOLD",
         )
-        hb = rig.relay.wait_for(
-            "from_vehicle",
-            lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == mavlink2.ROVER_MODE_HOLD,
+        hb = await rig.wait_for(
+            lambda m: is_heartbeat(m) and m.custom_mode == mavlink2.ROVER_MODE_HOLD,
             3.0,
-            after=hold.t,
+            hold.t,
+            "HOLD heartbeat",
+            sent=True,
         )
         # no more steering after the end; DONE stays DONE when the mode changes
-        rig.relay.wait_for(
-            "to_vehicle", lambda m: m.get_type() == "HEARTBEAT", 3.0, after=hb.t + 0.5
-        )
+        await rig.wait_for(is_heartbeat, 3.0, hb.t + 0.5, "heartbeat")
         assert not [
-            s
-            for s in rig.relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE", after=hb.t)
-            if is_steering(s.msg)
+            s for s in vehicle.seen("RC_CHANNELS_OVERRIDE", after=hb.t) if is_steering(s.msg)
         ]
-        assert "DONE -> " not in rig.daemon.log()
+        assert "DONE -> " not in rig.log()
+        assert rig.daemon.state.value == "DONE"
+
+    # the boat runs the 40 m line at the mission's 4 m/s (the fake vehicle moves kinematically)
+    run_fake(mission, scenario, vehicle_speed_m_s=4.0, auto_engage=True)
