@@ -179,3 +179,28 @@ def test_histogram_percentiles_within_bin_resolution() -> None:
     assert h.max == pytest.approx(0.1)
     assert h.mean == pytest.approx(sum(values) / 1000)
     assert Histogram().percentile(50) is None
+
+
+def test_clock_wait_for_times_out_on_fake_time_and_returns_a_result_in_time() -> None:
+    from usv_companion.clock import wait_for
+
+    clock = FakeClock(start=0.0)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        never: asyncio.Future[int] = loop.create_future()
+        task = asyncio.create_task(wait_for(clock, never, 0.5))
+        await clock.advance(0.49)
+        assert not task.done()
+        await clock.advance(0.02)
+        with pytest.raises(TimeoutError):
+            await task
+        assert never.cancelled()  # as asyncio.wait_for, the awaited thing is cancelled
+        soon: asyncio.Future[int] = loop.create_future()
+        task = asyncio.create_task(wait_for(clock, soon, 0.5))
+        await clock.advance(0.1)
+        soon.set_result(7)
+        assert await task == 7
+        assert clock.next_deadline is None  # its timer is gone
+
+    run(main())

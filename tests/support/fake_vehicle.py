@@ -156,6 +156,7 @@ class FakeVehicle:
         self.params: dict[str, float] = {"MAV_GCS_SYSID": 255.0, "MAV_GCS_SYSID_HI": 0.0}
         self.intervals_s: dict[int, float] = {}  # message id -> period (s)
         self.cut = False  # drop everything both ways
+        self.ignore_commands: dict[int, int] = {}  # command id -> how many to leave unanswered
         self.received: list[Seen] = []  # what reached the vehicle's antenna (even when cut)
         self.sent: list[Seen] = []  # what the vehicle sent (and the link did not drop)
         self._kick = asyncio.Event()  # the stream schedule changed
@@ -256,6 +257,9 @@ class FakeVehicle:
                 )
         elif mtype == "COMMAND_LONG":
             cmd = int(msg.command)
+            if self.ignore_commands.get(cmd, 0) > 0:  # lost on the way, or the vehicle is busy
+                self.ignore_commands[cmd] -= 1
+                return None
             if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
                 self.mode = int(msg.param2)
                 return self._ack(cmd)
