@@ -25,6 +25,7 @@ from tests.support.fake_vehicle import FakeVehicle, Seen
 from usv_companion.clock import FakeClock
 from usv_companion.config import merge_settings
 from usv_companion.daemon import Daemon, DaemonHooks
+from usv_companion.mission.items import mission_to_items
 from usv_companion.mission.loader import load_mission
 from usv_companion.vessel_io import load_vessel
 
@@ -117,14 +118,24 @@ def run_fake(
     mission_file: Path | str,
     scenario: Callable[[FakeRig], Coroutine[Any, Any, None]],
     vehicle_speed_m_s: float = 0.0,
+    from_vehicle: bool = False,
     **settings: Any,
 ) -> FakeRig:
-    """Run ``scenario`` against a daemon with ``settings`` on fake time; stop it after."""
+    """Run ``scenario`` against a daemon with ``settings`` on fake time; stop it after.
+
+    ``from_vehicle``: the mission is stored on the vehicle and the daemon runs with
+    ``--mission vehicle`` (it downloads it); otherwise the daemon reads ``mission_file``.
+    """
     clock = FakeClock()
     mission = load_mission(mission_file)
     vessel = load_vessel(mission.vessel or "cybership2-paper")
     cfg = merge_settings(
-        {}, {"connect": "udpin:127.0.0.1:0", "mission": str(mission_file), **settings}
+        {},
+        {
+            "connect": "udpin:127.0.0.1:0",
+            "mission": "vehicle" if from_vehicle else str(mission_file),
+            **settings,
+        },
     )
     st = mission.initial
     vehicle = FakeVehicle(
@@ -135,8 +146,15 @@ def run_fake(
         psi=st.psi if st else 0.0,
         speed_m_s=vehicle_speed_m_s,
     )
+    if from_vehicle:
+        vehicle.store_mission(mission_to_items(mission).items)
     daemon = Daemon(
-        cfg, mission, vessel, clock=clock, hooks=DaemonHooks(), link_factory=vehicle.link_factory
+        cfg,
+        None if from_vehicle else mission,
+        vessel,
+        clock=clock,
+        hooks=DaemonHooks(),
+        link_factory=vehicle.link_factory,
     )
     handler = _Lines(clock)
     logger = logging.getLogger("usv_companion")

@@ -16,7 +16,8 @@ ways (a radio link lost).
 (``libraries/GCS_MAVLink/GCS_Common.cpp``): HEARTBEAT at 1 Hz with the mode and the armed flag;
 ATTITUDE, GLOBAL_POSITION_INT and LOCAL_POSITION_NED at the intervals MAV_CMD_SET_MESSAGE_INTERVAL
 asks for; COMMAND_ACK for DO_SET_MODE, COMPONENT_ARM_DISARM, SET_MESSAGE_INTERVAL and
-REQUEST_MESSAGE (HOME_POSITION); PARAM_VALUE for the parameters it has. The boat moves
+REQUEST_MESSAGE (HOME_POSITION); PARAM_VALUE for the parameters it has; the mission protocol
+through the SITL's own sans-IO :class:`sitl.mission_server.MissionServer`. The boat moves
 kinematically at a constant ``speed_m_s`` along its heading (what the daemon commands is recorded,
 not obeyed: these tests are about timing and engagement, not about the plant).
 """
@@ -31,9 +32,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from sitl.mission_server import MissionItem as StoredItem
+from sitl.mission_server import MissionServer
 from usv_companion.clock import FakeClock, wait_for
 from usv_companion.mavlink.link import Endpoint, MAVMessage, mavlink2
 from usv_companion.mission.geodesy import LocalFrame
+from usv_companion.mission.items import MissionItem
+from usv_companion.mission.protocol import item_message
 
 VEHICLE_SYSID = 1
 VEHICLE_COMPID = 1
@@ -157,6 +162,8 @@ class FakeVehicle:
         self.intervals_s: dict[int, float] = {}  # message id -> period (s)
         self.cut = False  # drop everything both ways
         self.ignore_commands: dict[int, int] = {}  # command id -> how many to leave unanswered
+        self.missions = MissionServer(round(origin[0] * 1e7), round(origin[1] * 1e7))
+        self.answer_missions = True  # False: the mission protocol goes unanswered
         self.received: list[Seen] = []  # what reached the vehicle's antenna (even when cut)
         self.sent: list[Seen] = []  # what the vehicle sent (and the link did not drop)
         self._kick = asyncio.Event()  # the stream schedule changed
@@ -212,6 +219,14 @@ class FakeVehicle:
         """Messages of one type the vehicle received after fake time ``after``."""
         return [s for s in self.received if s.t > after and s.msg.get_type() == mtype]
 
+    def store_mission(self, items: list[MissionItem]) -> None:
+        """Put a mission on the vehicle as an upload would (seq 0, home, is not kept)."""
+        self.missions.items = [
+            StoredItem.from_msg(item_message(it, VEHICLE_SYSID, VEHICLE_COMPID))
+            for it in items
+            if it.seq > 0
+        ]
+
     def operator_command(self, msg: MAVMessage) -> int | None:
         """A second ground station's COMMAND_LONG; the MAV_RESULT the vehicle answers."""
         return self._handle(msg)
@@ -243,6 +258,10 @@ class FakeVehicle:
     def _handle(self, msg: MAVMessage) -> int | None:
         """Answer one message; for a COMMAND_LONG, the MAV_RESULT of its COMMAND_ACK."""
         mtype = msg.get_type()
+        if mtype.startswith("MISSION_"):
+            if self.answer_missions:
+                self.missions.handle(msg, self.send, self.clock.now())
+            return None
         if mtype == "PARAM_REQUEST_READ":
             name = str(msg.param_id).rstrip("\x00")
             if name in self.params:

@@ -117,9 +117,10 @@ def settings_from_args(args: argparse.Namespace) -> RunSettings:
 def load_run_mission(settings: RunSettings) -> Mission:
     """The mission file, or with ``vehicle`` the autopilot's own mission.
 
-    The vehicle's mission is downloaded before the service starts (so before its event loop
-    exists, and nothing blocks the loop), over the same connection string; the link is closed
-    again and the service opens its own. It is validated by the mission loader like a file.
+    ``run`` itself passes no mission for ``vehicle``: the service downloads it over its own link
+    (:mod:`usv_companion.daemon.session`). Here, for other callers, ``vehicle`` opens the
+    connection string, downloads, and closes it again. Either way it is validated by the
+    mission loader like a file.
     """
     if settings.mission != "vehicle":
         return load_mission(settings.mission)
@@ -216,8 +217,11 @@ def _add_signing(settings: RunSettings, hooks: DaemonHooks) -> None:
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
-    mission = load_run_mission(settings)
-    vessel = load_vessel(settings.vessel or mission.vessel or "cybership2-paper")
+    # --mission vehicle: the daemon downloads it over its own link (usv_companion.daemon.session)
+    mission = None if settings.mission == "vehicle" else load_run_mission(settings)
+    # a vehicle mission names no vessel (usv_companion.mission.items.items_to_document)
+    vessel_name = settings.vessel or (mission.vessel if mission is not None else None)
+    vessel = load_vessel(vessel_name or "cybership2-paper")
     listener = setup_logging(bool(getattr(args, "verbose", False)))
     hooks, closers = build_hooks(settings)
     daemon = Daemon(settings, mission, vessel, hooks=hooks)

@@ -120,7 +120,8 @@ class Daemon:
     Parameters
     ----------
     settings : a :class:`usv_companion.config.RunSettings`.
-    mission : the mission to follow (``--mission vehicle`` is resolved before).
+    mission : the mission to follow; None (``--mission vehicle``) to download the vehicle's own
+        over the service's link during the start-up session (:mod:`.session`).
     vessel : the hull model (prediction, allocation, control law).
     clock : the time source of the control loop.
     hooks : see :class:`DaemonHooks`.
@@ -131,7 +132,7 @@ class Daemon:
     def __init__(
         self,
         settings: Any,
-        mission: Mission,
+        mission: Mission | None,
         vessel: VesselModel,
         clock: Clock | None = None,
         hooks: DaemonHooks | None = None,
@@ -139,7 +140,7 @@ class Daemon:
     ) -> None:
         self.cfg = settings
         self._link_factory: LinkFactory = link_factory or Link
-        self.mission = mission
+        self.mission: Mission | None = None
         self.vessel = vessel
         self.clock = clock or MonotonicClock()
         self.hooks = hooks or DaemonHooks()
@@ -147,24 +148,20 @@ class Daemon:
         self.period = 1.0 / settings.rate
         self.state = State.WAITING_LINK
         self.stats = RunStats()
-        self.telemetry = Telemetry(origin=mission.origin, target_system=settings.target_sysid)
+        self.telemetry = Telemetry(target_system=settings.target_sysid)
         self.inputs = InputHistory()
         self.ticker = Ticker(self.clock, self.period, on_tick=self._on_tick)
         self.link: Link | None = None
         self.encoder: SetpointEncoder | None = None
-        self.requests = Requests(self._queue_message, self.clock)
+        self.requests = Requests(self.queue_message, self.clock)
         self.session = Session(self)
         self.consumers: list[MessageConsumer] = []  # offered every message before the rest
-        self.controller = Controller(
-            vessel, mission.path, mission.guidance, mission.gains, mission.speeds.at, mission.s0
-        )
+        self.controller: Controller | None = None
         # --current-observer: stepped once per control tick from the state the law sees and
         # the thrust actually sent, as the batch simulator steps it (usv_companion.batch)
         self.observer = CurrentObserver() if settings.current_observer else None
         self.observer_state: tuple[float, ...] = ()
-        self.k_g = settings.guided_heading_gain or guided_heading_gain(
-            mission.gains.k2, mission.gains.k3
-        )
+        self.k_g = 0.0
         self.blocker: str | None = "start-up checks not done"
         self.mission_done = False
         self.engaged_once = False
@@ -183,6 +180,25 @@ class Daemon:
         self._last_status_t = -math.inf
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
+        if mission is not None:
+            self.bind_mission(mission)
+
+    def bind_mission(self, mission: Mission) -> None:
+        """Follow ``mission``: its origin for the local frame, its path, guidance and gains."""
+        self.mission = mission
+        if mission.origin is not None and self.telemetry.frame is None:
+            self.telemetry.set_origin(mission.origin[0], mission.origin[1], "mission")
+        self.controller = Controller(
+            self.vessel,
+            mission.path,
+            mission.guidance,
+            mission.gains,
+            mission.speeds.at,
+            mission.s0,
+        )
+        self.k_g = self.cfg.guided_heading_gain or guided_heading_gain(
+            mission.gains.k2, mission.gains.k3
+        )
 
     # ------------------------------------------------------------------ small helpers
 
@@ -195,7 +211,7 @@ class Daemon:
         t = self.telemetry
         return (t.target_system or 1, t.target_component or 1)
 
-    def _queue_message(self, msg: MAVMessage, tick_start: float | None = None) -> None:
+    def queue_message(self, msg: MAVMessage, tick_start: float | None = None) -> None:
         if self._tx is not None:
             self._tx.put_nowait((msg, tick_start))
 
@@ -208,7 +224,7 @@ class Daemon:
         """
         tx, link = self._tx, self.link
         if tx is None or link is None or not tx.empty():
-            self._queue_message(msg, tick_start if measure else None)
+            self.queue_message(msg, tick_start if measure else None)
             return
         if link.send(msg) and measure and link.last_send_time is not None:
             self.stats.send_latency.add(link.last_send_time - tick_start)
@@ -216,7 +232,7 @@ class Daemon:
     def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT to the vehicle (ArduPilot forwards it to the ground station)."""
         data = text.encode("ascii", "replace")[:STATUSTEXT_MAX]
-        self._queue_message(mavlink2.MAVLink_statustext_message(severity, data, 0, 0))
+        self.queue_message(mavlink2.MAVLink_statustext_message(severity, data, 0, 0))
 
     def request_stop(self, reason: str = "stop requested") -> None:
         """Stop the service (what SIGINT and SIGTERM do)."""
@@ -244,7 +260,7 @@ class Daemon:
         log.info(
             "usv-companion run: mission %s, vessel %s, output %s at %g Hz, sysid %d, "
             "telemetry timeout %g s",
-            self.mission.name,
+            self.mission.name if self.mission is not None else "from the vehicle",
             self.vessel.name,
             self.cfg.output,
             self.cfg.rate,
@@ -399,7 +415,7 @@ class Daemon:
                 if self.state is State.ENGAGED
                 else mavlink2.MAV_STATE_STANDBY
             )
-            self._queue_message(
+            self.queue_message(
                 mavlink2.MAVLink_heartbeat_message(
                     mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
                     mavlink2.MAV_AUTOPILOT_INVALID,
@@ -460,11 +476,14 @@ class Daemon:
             self._release_pending = False
             rel = enc.release()
             if rel is not None:
-                self._queue_message(rel, None)
+                self.queue_message(rel, None)
         if self.state is State.ENGAGED:
             self._control(tick)
         elif self.state is State.FAILSAFE or (
-            self.state is State.DONE and self.mission.end != "hold" and self._steerable()
+            self.state is State.DONE
+            and self.mission is not None
+            and self.mission.end != "hold"
+            and self._steerable()
         ):
             self._send_setpoint(enc.neutral(self.boot_ms()), tick)
 
@@ -496,16 +515,18 @@ class Daemon:
             self._release_pending = True  # hand the sticks back at once
         if new is State.WAITING_LINK:
             self.session.on_link_lost()
-        if new is State.DONE and self.mission.end == "hold":
+        if new is State.DONE and self.mission is not None and self.mission.end == "hold":
             self.spawn(self.session.request_hold(), "hold")
 
     def _engage(self, now: float) -> None:
         """Start (or restart after a takeover) following the path."""
+        mission, ctl = self.mission, self.controller
+        assert mission is not None and ctl is not None  # engaging needs no blocker: it is bound
         self.inputs.clear()
         st = self.telemetry.state
         if self.engaged_once and st is not None:
             # re-engaging after a takeover: pick the path up where the boat is now
-            self.controller.s = self.mission.path.project(st.state.x, st.state.y)
+            ctl.s = mission.path.project(st.state.x, st.state.y)
         self.engaged_once = True
         if self.observer is not None and st is not None:
             # the velocity prediction restarts from the measurement; a current learnt before a
@@ -517,7 +538,7 @@ class Daemon:
                 self.observer_state = self.observer.initial_state(u, v)
         if self.t_engaged is None:
             self.t_engaged = now
-        log.info("following %s from s = %s m", self.mission.name, self.controller.s)
+        log.info("following %s from s = %s m", mission.name, ctl.s)
 
     def _send_setpoint(self, sp: Setpoint, tick: Tick) -> None:
         self._send_from_tick(sp.msg, tick.start)
@@ -527,11 +548,10 @@ class Daemon:
 
     def _control(self, tick: Tick) -> None:
         vs = self.telemetry.state
-        enc = self.encoder
-        assert vs is not None and enc is not None
+        enc, mission, ctl = self.encoder, self.mission, self.controller
+        assert vs is not None and enc is not None and mission is not None and ctl is not None
         now = tick.start
         x = self._predicted(vs, now)
-        ctl = self.controller
         if tick.skipped and ctl.s is not None:
             ctl.s += self._last_s_dot * tick.skipped * self.period
         obs = self.observer_state
@@ -540,17 +560,17 @@ class Daemon:
         step = ctl.step(x, self.period)
         law = step.law
         self._last_s_dot = float(law.s_dot)
-        path = self.mission.path
-        if step.done and self.mission.end != "loop":
+        path = mission.path
+        if step.done and mission.end != "loop":
             self.mission_done = True
             self._transition(State.DONE, "end of mission", now)
-            if self.mission.end != "hold":
+            if mission.end != "hold":
                 self._send_setpoint(enc.neutral(self.boot_ms()), tick)
             return
-        looping = self.mission.end == "loop" and not path.closed
+        looping = mission.end == "loop" and not path.closed
         if looping and ctl.s is not None and ctl.s >= path.length:
             ctl.s -= path.length
-        u_d = self.mission.speeds.at(step.s)
+        u_d = mission.speeds.at(step.s)
         r_d = 0.0
         if not enc.spec.knows_tau:
             r_max = self.cfg.guided_max_yaw_rate

@@ -5,12 +5,14 @@ Every wait goes through the daemon's injected clock (:func:`usv_companion.clock.
 ``clock.sleep_until``), so the whole session runs on a :class:`usv_companion.clock.FakeClock`
 in tests.
 
-The vehicle's mission (``run --mission vehicle``) belongs here too, before READY: a mission
-exchange (``usv_companion.mission.exchange.MissionExchange``, sans-IO, sending through
-:meth:`Daemon.queue_message`) is added to :attr:`Daemon.consumers`, so the receive task hands
-it every mission-protocol message, and its ``download()`` is awaited in :meth:`Session.setup`
-before the GCS sysid check. Until that exchange exists the command line downloads the mission
-before the service starts (``usv_companion.commands.run.load_run_mission``).
+``run --mission vehicle`` (the daemon made with no mission): the first set-up downloads the
+vehicle's mission over the service's own link, so with its signing, before the GCS sysid check
+and before systemd hears READY=1. A :class:`usv_companion.mission.exchange.MissionExchange`
+(sans-IO, sending through the daemon's send queue, waiting on its clock) is put in
+:attr:`Daemon.consumers` for the transfer, so the receive task hands it the mission-protocol
+messages; the items become a validated Mission with
+:func:`usv_companion.mission.protocol.mission_from_items`. Until it is bound, engaging stays
+blocked. A failed download stops the service with the protocol's error.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from typing import TYPE_CHECKING
 
 from ..clock import wait_for
 from ..mavlink.link import mavlink2
+from ..mission.exchange import MissionExchange
+from ..mission.protocol import mission_from_items
 from .engagement import State
 
 if TYPE_CHECKING:
@@ -96,6 +100,8 @@ class Session:
     async def setup(self, first: bool) -> None:
         d = self.d
         if first:
+            if d.mission is None:
+                await self.download_mission()
             if d.telemetry.frame is None:
                 await self.wait_home()
             else:
@@ -113,6 +119,20 @@ class Session:
             self._ready_announced = True
             d.hooks.on_ready()
         d.spawn(self.measure_rates(), "rates")
+
+    async def download_mission(self) -> None:
+        """The vehicle's own mission, over the service's link, bound to the daemon."""
+        d = self.d
+        log.info("downloading the vehicle's mission on %s", d.cfg.connect)
+        exchange = MissionExchange(d.queue_message, d.clock, d.target, own_system=d.cfg.sysid)
+        d.consumers.append(exchange)
+        try:
+            items = await exchange.download()
+        finally:
+            d.consumers.remove(exchange)
+        mission = mission_from_items(items, name="vehicle", smoothing=0.5)
+        log.info("vehicle mission: %d legs, %.0f m", len(mission.legs), mission.path.length)
+        d.bind_mission(mission)
 
     async def wait_home(self) -> None:
         d = self.d
