@@ -1,0 +1,653 @@
+"""The companion service: follow a mission on a real MAVLink link, in one asyncio TaskGroup.
+
+Tasks, all owned by one ``asyncio.TaskGroup`` (an exception in any of them stops the service
+with the reason logged; nothing is fire-and-forget):
+
+* **link**: keeps a TCP or serial link open (reopens it when it drops);
+* **receive**: takes parsed messages off the link's queue and updates the telemetry, the
+  pending requests and the engagement state;
+* **tick**: the control loop on a drift-free monotonic schedule (default 50 Hz,
+  :class:`usv_companion.clock.Ticker`): state machine, prediction to the control instant
+  (:mod:`usv_companion.predict`), the controller, the allocation, the set-point;
+* **send**: writes queued messages (heartbeats, commands, STATUSTEXT) to the link; the tick
+  writes its own set-point at once when nothing is queued ahead of it (writes never block);
+* **heartbeat**: HEARTBEAT at 1 Hz as MAV_TYPE_ONBOARD_CONTROLLER from
+  MAV_COMP_ID_ONBOARD_COMPUTER, with the configured sysid;
+* **session**: start-up with the vehicle (origin, MAV_GCS_SYSID, stream rates), the rates
+  report, and ``--auto-engage``;
+* **stop**: waits for SIGINT/SIGTERM.
+
+The engagement decision is :mod:`.engagement`'s pure state machine; the start-up
+conversation :mod:`.session`; the run log :mod:`.runlog`; the exit report :mod:`.report`.
+Every wait goes through the injected :class:`usv_companion.clock.Clock`.
+
+A mode change away from the output's mode releases the RC channels at once
+(RC_CHANNELS_OVERRIDE with 0 on ch1/ch3, ``GCS_Common.cpp``), so the last override does not
+linger.
+
+guided-rate: the vehicle's own speed and turn-rate loops (Rover's GUIDED,
+``set_desired_turn_rate_and_speed``) take u_d and the yaw-rate reference r_d of
+:mod:`usv_companion.guidance.guided_rate`, limited to ``guided_max_yaw_rate``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import signal
+import time
+from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from ..clock import Clock, MonotonicClock, Tick, Ticker
+from ..columns import OBSERVER_COLUMNS
+from ..controller import Controller, VesselState
+from ..current_observer import CurrentObserver
+from ..errors import LinkError
+from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
+from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
+from ..mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
+from ..mavlink.telemetry import Telemetry, VehicleState
+from ..mission.model import Mission
+from ..predict import InputHistory, predict
+from ..vessel import VesselModel
+from .engagement import Conditions, State, next_state
+from .report import RunStats, format_report, report
+from .requests import Requests
+from .runlog import RunLog
+from .session import Session
+
+log = logging.getLogger("usv_companion.daemon")
+
+COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+HEARTBEAT_PERIOD_S = 1.0
+RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
+STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
+
+
+# --------------------------------------------------------------------------- hooks
+
+
+@dataclass
+class DaemonHooks:
+    """Where another part of the system plugs in (systemd notify, watchdog, signing).
+
+    on_tick(tick, on_time): after every control tick; ``on_time`` is False for a tick that
+        started late or overran (see :class:`usv_companion.clock.Ticker`).
+    on_state(state, reason): on every state change (systemd STATUS=).
+    on_ready(): once, when the link is up, the vehicle heard and the mission loaded (READY=1).
+    on_stopping(): when shutdown starts (STOPPING=1).
+    on_heartbeat(): once a second, from the heartbeat task (e.g. a signing timestamp refresh).
+    on_message(msg): every parsed message, BAD_DATA included, before the daemon filters it
+        (e.g. to tell a signing key mismatch from a quiet link). An exception raised by a hook
+        stops the service with that reason.
+    configure_link(link): before the link opens (e.g. ``link.add_mavlink_setup(...)`` for
+        signing).
+    """
+
+    on_tick: Callable[[Tick, bool], None] | None = None
+    on_state: Callable[[State, str], None] | None = None
+    on_ready: Callable[[], None] | None = None
+    on_stopping: Callable[[], None] | None = None
+    on_heartbeat: Callable[[], None] | None = None
+    on_message: Callable[[MAVMessage], None] | None = None
+    configure_link: Callable[[Link], None] | None = None
+
+
+class MessageConsumer(Protocol):
+    """Something the receive task offers every message from the vehicle to (a mission
+    exchange, see :mod:`.session`); ``on_message`` is True when it took the message."""
+
+    def on_message(self, msg: MAVMessage) -> bool: ...
+
+
+LinkFactory = Callable[[Endpoint, int, int, Callable[[MAVMessage, float], None], Clock], Link]
+
+
+class _Stop(Exception):
+    """Raised inside the TaskGroup to end the service on a signal."""
+
+
+# --------------------------------------------------------------------------- the daemon
+
+
+class Daemon:
+    """One run of the companion service (see the module docstring).
+
+    Parameters
+    ----------
+    settings : a :class:`usv_companion.config.RunSettings`.
+    mission : the mission to follow; None (``--mission vehicle``) to download the vehicle's own
+        over the service's link during the start-up session (:mod:`.session`).
+    vessel : the hull model (prediction, allocation, control law).
+    clock : the time source of the control loop.
+    hooks : see :class:`DaemonHooks`.
+    link_factory : makes the link, ``(endpoint, sysid, compid, on_message, clock) -> Link``;
+        :class:`usv_companion.mavlink.link.Link` by default (tests pass an in-memory one).
+    """
+
+    def __init__(
+        self,
+        settings: Any,
+        mission: Mission | None,
+        vessel: VesselModel,
+        clock: Clock | None = None,
+        hooks: DaemonHooks | None = None,
+        link_factory: LinkFactory | None = None,
+    ) -> None:
+        self.cfg = settings
+        self._link_factory: LinkFactory = link_factory or Link
+        self.mission: Mission | None = None
+        self.vessel = vessel
+        self.clock = clock or MonotonicClock()
+        self.hooks = hooks or DaemonHooks()
+        self.endpoint: Endpoint = parse_endpoint(settings.connect)
+        self.period = 1.0 / settings.rate
+        self.state = State.WAITING_LINK
+        self.stats = RunStats()
+        self.telemetry = Telemetry(target_system=settings.target_sysid)
+        self.inputs = InputHistory()
+        self.ticker = Ticker(self.clock, self.period, on_tick=self._on_tick)
+        self.link: Link | None = None
+        self.encoder: SetpointEncoder | None = None
+        self.requests = Requests(self.queue_message, self.clock)
+        self.session = Session(self)
+        self.consumers: list[MessageConsumer] = []  # offered every message before the rest
+        self.controller: Controller | None = None
+        # --current-observer: stepped once per control tick from the state the law sees and
+        # the thrust actually sent, as the batch simulator steps it (usv_companion.batch)
+        self.observer = CurrentObserver() if settings.current_observer else None
+        self.observer_state: tuple[float, ...] = ()
+        self.k_g = 0.0
+        self.blocker: str | None = "start-up checks not done"
+        self.mission_done = False
+        self.engaged_once = False
+        self.taken_over = False
+        self.t_start = self.clock.now()
+        self.t_engaged: float | None = None
+        self.last_vehicle_t: float | None = None
+        self.stop_reason = "stopped"
+        self.exit_code = 0
+        self.csv: RunLog | None = None
+        self._rx: asyncio.Queue[tuple[MAVMessage, float]] | None = None
+        self._tx: asyncio.Queue[tuple[MAVMessage, float | None]] | None = None
+        self._stop_event: asyncio.Event | None = None
+        self._tg: asyncio.TaskGroup | None = None
+        self._last_s_dot = 0.0
+        self._last_status_t = -math.inf
+        self._status_period = 1.0 / settings.status_rate
+        self._release_pending = False
+        if mission is not None:
+            self.bind_mission(mission)
+
+    def bind_mission(self, mission: Mission) -> None:
+        """Follow ``mission``: its origin for the local frame, its path, guidance and gains."""
+        self.mission = mission
+        if mission.origin is not None and self.telemetry.frame is None:
+            self.telemetry.set_origin(mission.origin[0], mission.origin[1], "mission")
+        self.controller = Controller(
+            self.vessel,
+            mission.path,
+            mission.guidance,
+            mission.gains,
+            mission.speeds.at,
+            mission.s0,
+        )
+        self.k_g = self.cfg.guided_heading_gain or guided_heading_gain(
+            mission.gains.k2, mission.gains.k3
+        )
+
+    # ------------------------------------------------------------------ small helpers
+
+    def boot_ms(self) -> int:
+        """Our time since start in ms (the time_boot_ms of what we send)."""
+        return int(1e3 * (self.clock.now() - self.t_start)) & 0xFFFFFFFF
+
+    @property
+    def target(self) -> tuple[int, int]:
+        t = self.telemetry
+        return (t.target_system or 1, t.target_component or 1)
+
+    def queue_message(self, msg: MAVMessage, tick_start: float | None = None) -> None:
+        if self._tx is not None:
+            self._tx.put_nowait((msg, tick_start))
+
+    def _send_from_tick(self, msg: MAVMessage, tick_start: float, measure: bool = True) -> None:
+        """Write a message the tick produced: at once when nothing is queued ahead of it.
+
+        The link's writes never block (UDP sendto, or a bounded buffer on streams), so the tick
+        writes its own set-point instead of waking the send task for it: one event-loop pass
+        less per tick, in CPU and in latency. Anything already queued goes first, in order.
+        """
+        tx, link = self._tx, self.link
+        if tx is None or link is None or not tx.empty():
+            self.queue_message(msg, tick_start if measure else None)
+            return
+        if link.send(msg) and measure and link.last_send_time is not None:
+            self.stats.send_latency.add(link.last_send_time - tick_start)
+
+    def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT to the vehicle (ArduPilot forwards it to the ground station)."""
+        data = text.encode("ascii", "replace")[:STATUSTEXT_MAX]
+        self.queue_message(mavlink2.MAVLink_statustext_message(severity, data, 0, 0))
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Stop the service (what SIGINT and SIGTERM do)."""
+        self.stop_reason = reason
+        if self._stop_event is not None:
+            self._stop_event.set()
+
+    # ------------------------------------------------------------------ running
+
+    async def run(self) -> int:
+        """Run until a signal or a failure. Returns the exit code (0, or 1 on a failure)."""
+        loop = asyncio.get_running_loop()
+        self._rx = asyncio.Queue(maxsize=RX_QUEUE_MAX)
+        self._tx = asyncio.Queue()
+        self._stop_event = asyncio.Event()
+        self.t_start = self.clock.now()
+        self.link = self._link_factory(
+            self.endpoint, self.cfg.sysid, COMPONENT_ID, self._on_message, self.clock
+        )
+        if self.hooks.configure_link is not None:
+            self.hooks.configure_link(self.link)
+        await self.link.open()
+        if self.cfg.log:
+            self.csv = RunLog(self.cfg.log, OBSERVER_COLUMNS if self.observer else ())
+        log.info(
+            "usv-companion run: mission %s, vessel %s, output %s at %g Hz, sysid %d, "
+            "telemetry timeout %g s",
+            self.mission.name if self.mission is not None else "from the vehicle",
+            self.vessel.name,
+            self.cfg.output,
+            self.cfg.rate,
+            self.cfg.sysid,
+            self.cfg.telemetry_timeout,
+        )
+        if self.link.local_address is not None:
+            host, port = self.link.local_address
+            log.info("link: local address %s:%d", host, port)
+        self.encoder = SetpointEncoder(self.cfg.output, self.vessel, *self.target)
+        signals = (signal.SIGINT, signal.SIGTERM)
+        installed = []
+        for sig in signals:
+            try:
+                loop.add_signal_handler(sig, self.request_stop, f"signal {sig.name}")
+                installed.append(sig)
+            except (NotImplementedError, RuntimeError, ValueError):
+                pass  # not the main thread (tests drive the daemon directly)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                self._tg = tg
+                tg.create_task(self._stop_task(), name="stop")
+                tg.create_task(self.link.run(), name="link")
+                tg.create_task(self._receive_task(), name="receive")
+                tg.create_task(self._send_task(), name="send")
+                tg.create_task(self._heartbeat_task(), name="heartbeat")
+                tg.create_task(self.session.run(), name="session")
+                tg.create_task(self.ticker.run(self._tick), name="tick")
+        except* _Stop:
+            pass
+        except* Exception as group:
+            for exc in group.exceptions:
+                log.error("service failed: %s: %s", type(exc).__name__, exc, exc_info=exc)
+            first = group.exceptions[0]
+            self.stop_reason = f"failure: {type(first).__name__}: {first}"
+            self.exit_code = 1
+        finally:
+            self._tg = None
+            for sig in installed:
+                loop.remove_signal_handler(sig)
+            self._shutdown()
+        return self.exit_code
+
+    def _shutdown(self) -> None:
+        """Neutral set-point if we were steering, close the link, flush the log, report."""
+        if self.hooks.on_stopping is not None:
+            self.hooks.on_stopping()
+        link, enc = self.link, self.encoder
+        if (
+            link is not None
+            and enc is not None
+            and self.state
+            in (
+                State.ENGAGED,
+                State.FAILSAFE,
+                State.DONE,
+            )
+        ):
+            sp = enc.neutral(self.boot_ms())
+            for _ in range(3):  # UDP may lose one; the vehicle takes the last
+                link.send(sp.msg)
+            self.stats.neutral_setpoints += 1
+            log.info("shutdown: neutral set-point sent")
+        if link is not None:
+            link.close()
+        if self.csv is not None:
+            self.csv.close()
+        report = self.report()
+        for line in format_report(report):
+            log.info("%s", line)
+        if self.cfg.report_json:
+            try:
+                with open(self.cfg.report_json, "w", encoding="utf-8") as fh:
+                    json.dump(report, fh, indent=1)
+            except OSError as exc:
+                log.error("cannot write %s: %s", self.cfg.report_json, exc.strerror)
+
+    async def _stop_task(self) -> None:
+        assert self._stop_event is not None
+        await self._stop_event.wait()
+        log.info("stopping: %s", self.stop_reason)
+        raise _Stop
+
+    # ------------------------------------------------------------------ receiving
+
+    def _on_message(self, msg: MAVMessage, t: float) -> None:
+        assert self._rx is not None
+        try:
+            self._rx.put_nowait((msg, t))
+        except asyncio.QueueFull:
+            self.stats.rx_dropped += 1
+
+    async def _receive_task(self) -> None:
+        rx = self._rx
+        assert rx is not None
+        while True:
+            msg, t = await rx.get()
+            self._dispatch(msg, t)
+            while not rx.empty():
+                msg, t = rx.get_nowait()
+                self._dispatch(msg, t)
+
+    def _dispatch(self, msg: MAVMessage, t: float) -> None:
+        if self.hooks.on_message is not None:
+            self.hooks.on_message(msg)
+        tel = self.telemetry
+        known = tel.target_system is not None
+        if not tel.accept(msg):
+            return
+        if not known and tel.target_system is not None:
+            self._vehicle_identified()
+        self.last_vehicle_t = t
+        for consumer in self.consumers:
+            if consumer.on_message(msg):
+                return
+        mtype = msg.get_type()
+        if mtype in ("COMMAND_ACK", "PARAM_VALUE"):
+            self.requests.on_message(msg)
+            return
+        if mtype == "STATUSTEXT":
+            log.info("vehicle says: %s", msg.text)
+            return
+        kind = tel.update(msg, t)
+        if kind == "status":
+            self.session.on_status()
+        elif kind == "home":
+            self.session.on_home()
+
+    def _vehicle_identified(self) -> None:
+        tel = self.telemetry
+        assert self.link is not None and tel.target_system is not None
+        self.link.target_system = tel.target_system
+        self.encoder = SetpointEncoder(self.cfg.output, self.vessel, *self.target)
+        log.info("vehicle: sysid %d compid %d", tel.target_system, tel.target_component)
+
+    # ------------------------------------------------------------------ sending
+
+    async def _send_task(self) -> None:
+        tx = self._tx
+        link = self.link
+        assert tx is not None and link is not None
+        while True:
+            msg, tick_start = await tx.get()
+            ok = link.send(msg)
+            if ok and tick_start is not None and link.last_send_time is not None:
+                self.stats.send_latency.add(link.last_send_time - tick_start)
+
+    async def _heartbeat_task(self) -> None:
+        while True:
+            status = (
+                mavlink2.MAV_STATE_ACTIVE
+                if self.state is State.ENGAGED
+                else mavlink2.MAV_STATE_STANDBY
+            )
+            self.queue_message(
+                mavlink2.MAVLink_heartbeat_message(
+                    mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mavlink2.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    status,
+                    3,
+                )
+            )
+            if self.hooks.on_heartbeat is not None:
+                self.hooks.on_heartbeat()
+            await self.clock.sleep_until(self.clock.now() + HEARTBEAT_PERIOD_S)
+
+    def spawn(self, coro: Coroutine[Any, Any, Any], name: str) -> None:
+        """Run a coroutine as a task of the service's TaskGroup (its failure stops the service)."""
+        if self._tg is None:
+            coro.close()
+            return
+        self._tg.create_task(coro, name=name)
+
+    # ------------------------------------------------------------------ the control tick
+
+    def _on_tick(self, tick: Tick, on_time: bool) -> None:
+        if self.hooks.on_tick is not None:
+            self.hooks.on_tick(tick, on_time)
+
+    def conditions(self, now: float) -> Conditions:
+        tel = self.telemetry
+        link_up = self.last_vehicle_t is not None and (
+            now - self.last_vehicle_t <= self.cfg.link_timeout
+        )
+        age = tel.age(now)
+        fresh = age is not None and age <= self.cfg.telemetry_timeout
+        st = tel.status
+        spec = self.encoder.spec if self.encoder is not None else None
+        return Conditions(
+            link_up=link_up,
+            fresh=fresh,
+            blocker=self.blocker,
+            armed=bool(st and st.armed),
+            mode_ok=bool(st and spec and st.custom_mode == spec.mode),
+            mode=mode_name(st.custom_mode) if st else "unknown",
+            done=self.mission_done,
+        )
+
+    def _tick(self, tick: Tick) -> None:
+        now = tick.start
+        age = self.telemetry.age(now)
+        if age is not None and self.state is not State.WAITING_LINK:
+            self.stats.telemetry_age.add(age)
+        new, reason = next_state(self.state, self.conditions(now))
+        if new is not self.state:
+            self._transition(new, reason, now)
+        enc = self.encoder
+        if enc is None:
+            return
+        if self._release_pending:
+            self._release_pending = False
+            rel = enc.release()
+            if rel is not None:
+                self.queue_message(rel, None)
+        if self.state is State.ENGAGED:
+            self._control(tick)
+        elif self.state is State.FAILSAFE or (
+            self.state is State.DONE
+            and self.mission is not None
+            and self.mission.end != "hold"
+            and self._steerable()
+        ):
+            self._send_setpoint(enc.neutral(self.boot_ms()), tick)
+
+    def _steerable(self) -> bool:
+        st = self.telemetry.status
+        return bool(st and self.encoder and st.armed and st.custom_mode == self.encoder.spec.mode)
+
+    def _transition(self, new: State, reason: str, now: float) -> None:
+        old = self.state
+        self.state = new
+        self.stats.transitions[f"{old.value}->{new.value}"] += 1
+        text = f"state {old.value} -> {new.value}" + (f": {reason}" if reason else "")
+        level = logging.WARNING if new in (State.FAILSAFE, State.WAITING_LINK) else logging.INFO
+        log.log(level, "%s", text)
+        severity = {
+            State.FAILSAFE: mavlink2.MAV_SEVERITY_WARNING,
+            State.WAITING_LINK: mavlink2.MAV_SEVERITY_WARNING,
+            State.ENGAGED: mavlink2.MAV_SEVERITY_NOTICE,
+            State.READY: mavlink2.MAV_SEVERITY_NOTICE,
+            State.DONE: mavlink2.MAV_SEVERITY_INFO,
+        }[new]
+        self.statustext(f"USV {new.value}" + (f": {reason}" if reason else ""), severity)
+        if self.hooks.on_state is not None:
+            self.hooks.on_state(new, reason)
+        if new is State.ENGAGED and old is State.READY:
+            self._engage(now)
+        if old in (State.ENGAGED, State.FAILSAFE, State.DONE) and new is State.READY:
+            self.taken_over = True
+            self._release_pending = True  # hand the sticks back at once
+        if new is State.WAITING_LINK:
+            self.session.on_link_lost()
+        if new is State.DONE and self.mission is not None and self.mission.end == "hold":
+            self.spawn(self.session.request_hold(), "hold")
+
+    def _engage(self, now: float) -> None:
+        """Start (or restart after a takeover) following the path."""
+        mission, ctl = self.mission, self.controller
+        assert mission is not None and ctl is not None  # engaging needs no blocker: it is bound
+        self.inputs.clear()
+        st = self.telemetry.state
+        if self.engaged_once and st is not None:
+            # re-engaging after a takeover: pick the path up where the boat is now
+            ctl.s = mission.path.project(st.state.x, st.state.y)
+        self.engaged_once = True
+        if self.observer is not None and st is not None:
+            # the velocity prediction restarts from the measurement; a current learnt before a
+            # takeover is kept (it changes slowly, the thrust while the operator drove is unknown)
+            u, v = st.state.u, st.state.v
+            if self.observer_state:
+                self.observer_state = (u, v, *self.observer_state[2:])
+            else:
+                self.observer_state = self.observer.initial_state(u, v)
+        if self.t_engaged is None:
+            self.t_engaged = now
+        log.info("following %s from s = %s m", mission.name, ctl.s)
+
+    def _send_setpoint(self, sp: Setpoint, tick: Tick) -> None:
+        self._send_from_tick(sp.msg, tick.start)
+        self.stats.setpoints += 1
+        if sp.neutral:
+            self.stats.neutral_setpoints += 1
+
+    def _control(self, tick: Tick) -> None:
+        vs = self.telemetry.state
+        enc, mission, ctl = self.encoder, self.mission, self.controller
+        assert vs is not None and enc is not None and mission is not None and ctl is not None
+        now = tick.start
+        x = self._predicted(vs, now)
+        if tick.skipped and ctl.s is not None:
+            ctl.s += self._last_s_dot * tick.skipped * self.period
+        obs = self.observer_state
+        if obs:
+            ctl.current = (obs[2], obs[3])
+        step = ctl.step(x, self.period)
+        law = step.law
+        self._last_s_dot = float(law.s_dot)
+        path = mission.path
+        if step.done and mission.end != "loop":
+            self.mission_done = True
+            self._transition(State.DONE, "end of mission", now)
+            if mission.end != "hold":
+                self._send_setpoint(enc.neutral(self.boot_ms()), tick)
+            return
+        looping = mission.end == "loop" and not path.closed
+        if looping and ctl.s is not None and ctl.s >= path.length:
+            ctl.s -= path.length
+        u_d = mission.speeds.at(step.s)
+        r_d = 0.0
+        if not enc.spec.knows_tau:
+            r_max = self.cfg.guided_max_yaw_rate
+            r_ref = guided_rate_reference(law, path.eval(step.s), self.k_g, x, self.vessel)
+            r_d = clamp_rate(r_ref, r_max)
+            if math.isnan(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
+                r_d = 0.0
+        boot = self.boot_ms()
+        sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot)
+        self._send_setpoint(sp, tick)
+        if sp.tau_u is not None and sp.tau_r is not None:
+            self.inputs.record(now, sp.tau_u, sp.tau_r)
+            if obs and self.observer is not None:  # one Euler step, as batch's zoh mode
+                rates = self.observer.rates(self.vessel, x.psi, x.u, x.v, x.r, sp.tau_u, obs)
+                dt = self.period * (1 + tick.skipped)
+                self.observer_state = tuple(o + d * dt for o, d in zip(obs, rates, strict=True))
+        if now - self._last_status_t >= self._status_period - 1e-6:
+            self._last_status_t = now
+            for name, value in (("xte", law.y_e), ("ate", law.x_e), ("hdg_e", law.phi_e)):
+                nvf = mavlink2.MAVLink_named_value_float_message(
+                    boot, name.encode("ascii"), float(value)
+                )
+                self._send_from_tick(nvf, now, measure=False)
+        if self.csv is not None:
+            t0 = self.t_engaged if self.t_engaged is not None else now
+            self.csv.write(
+                (
+                    now - t0,
+                    *x.as_tuple(),
+                    step.s,
+                    law.x_e,
+                    law.y_e,
+                    law.phi_e,
+                    law.phi_los,
+                    law.theta1,
+                    law.theta2,
+                    law.theta3,
+                    law.tau_u,
+                    law.tau_r,
+                    law.tau_u_cmd,
+                    law.tau_r_cmd,
+                    law.s_dot,
+                    law.beta,
+                    u_d,
+                    time.time(),
+                    now - vs.t,
+                    *(self._estimate_columns(obs) if self.observer is not None else ()),
+                )
+            )
+
+    @staticmethod
+    def _estimate_columns(obs: tuple[float, ...]) -> tuple[float, float]:
+        """The current estimate (V_n, V_e) for the CSV; NaN before the observer started."""
+        return (obs[2], obs[3]) if obs else (math.nan, math.nan)
+
+    def _predicted(self, vs: VehicleState, now: float) -> VesselState:
+        if not self.cfg.predict:
+            return vs.state
+        knows_tau = self.encoder is not None and self.encoder.spec.knows_tau
+        return predict(vs.state, vs.t, now, self.vessel, self.inputs if knows_tau else None)
+
+    # ------------------------------------------------------------------ the report
+
+    def report(self) -> dict[str, Any]:
+        """The exit report (see :mod:`.report`)."""
+        return report(self)
+
+
+async def run_daemon(
+    settings: Any,
+    mission: Mission,
+    vessel: VesselModel,
+    hooks: DaemonHooks | None = None,
+) -> int:
+    """Run the service until a signal; the exit code."""
+    try:
+        return await Daemon(settings, mission, vessel, hooks=hooks).run()
+    except LinkError as exc:
+        log.error("%s", exc)
+        raise
