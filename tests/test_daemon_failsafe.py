@@ -9,6 +9,7 @@ usv-sitl on 127.0.0.1, read at the relay between them.
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -241,3 +242,44 @@ def test_at_the_end_of_a_hold_mission_the_vehicle_is_put_in_hold(tmp_path: Path)
 
     # the boat runs the 40 m line at the mission's 4 m/s (the fake vehicle moves kinematically)
     run_fake(mission, scenario, vehicle_speed_m_s=4.0, auto_engage=True)
+
+
+def test_a_non_finite_law_output_sends_neutral_and_fails_safe_with_the_reason() -> None:
+    """Fault injection around the real controller: for 0.1 s its output carries a NaN tau_r.
+    Not one NaN set-point is sent: the same tick sends neutral and enters FAILSAFE naming the
+    field; s and z keep their last good values; after FAULT_HOLD_S it steers again."""
+    from usv_companion.daemon.service import FAULT_HOLD_S
+
+    async def scenario(rig: FakeRig) -> None:
+        t0 = await rig.wait_engaged()
+        await rig.run_until(t0 + 1.0)
+        ctl = rig.daemon.controller
+        assert ctl is not None
+        real_step = ctl.step
+        t_bad = rig.clock.now()
+        s_good = ctl.s
+
+        def poisoned(state, dt):  # type: ignore[no-untyped-def]
+            out = real_step(state, dt)
+            if rig.clock.now() < t_bad + 0.1:
+                return out._replace(law=out.law._replace(tau_r=float("nan")))
+            return out
+
+        ctl.step = poisoned  # type: ignore[method-assign]
+        mark = rig.line_count()
+        reason = "-> FAILSAFE: non-finite tau_r from the law"
+        t_fs, _ = await rig.wait_for_line(reason, 1.0, start=mark)
+        assert t_fs - t_bad <= 0.02 + 1e-9  # the first poisoned tick
+        neutral = await rig.wait_for(
+            lambda m: is_override(m) and is_neutral(m), 0.1, t_bad, "neutral set-point"
+        )
+        assert neutral.t == pytest.approx(t_fs, abs=1e-9)
+        assert ctl.s is not None and math.isfinite(ctl.s) and ctl.s >= s_good
+        for seen in rig.vehicle.seen("RC_CHANNELS_OVERRIDE", after=t_bad):
+            assert all(0 <= getattr(seen.msg, f"chan{i}_raw") <= 2200 for i in (1, 3))
+        t_back, _ = await rig.wait_for_line("-> ENGAGED", FAULT_HOLD_S + 0.5, start=mark)
+        assert t_back - t_fs >= FAULT_HOLD_S - 1e-9
+        await rig.wait_for(is_steering, 1.0, t_back, "steering set-point")
+        assert rig.daemon.stats.faults == {"non-finite tau_r from the law": 1}
+
+    run_fake(CASE2, scenario, auto_engage=True, telemetry_timeout=0.3)

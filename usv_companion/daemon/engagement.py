@@ -4,6 +4,7 @@ States (STATUSTEXT on every change, and the ``on_state`` hook for systemd's STAT
 
     WAITING_LINK --vehicle heard--> READY --armed, in the output's mode--> ENGAGED
     ENGAGED --telemetry older than --telemetry-timeout--> FAILSAFE --fresh again--> ENGAGED
+    ENGAGED --a fault (non-finite law output, ...)--> FAILSAFE --fault over, fresh--> ENGAGED
     ENGAGED/FAILSAFE --mode changed away or disarmed--> READY     (never fight the operator)
     ENGAGED --end of an open path--> DONE                          (neutral or HOLD, per mission)
     any --nothing from the vehicle for --link-timeout--> WAITING_LINK   (stop sending)
@@ -40,6 +41,8 @@ class Conditions:
     mode_ok: bool  # the vehicle is in the output's mode
     mode: str  # the vehicle's mode, for messages
     done: bool  # the mission has ended
+    fault: str | None = None  # why the law's output cannot be sent now (e.g. non-finite tau_r)
+    stale: str | None = None  # which input is too old, when ``fresh`` is False (for the reason)
 
 
 def next_state(current: State, c: Conditions) -> tuple[State, str]:
@@ -57,12 +60,15 @@ def next_state(current: State, c: Conditions) -> tuple[State, str]:
             return State.READY, f"operator took over (mode {c.mode})"
         if c.done:
             return State.DONE, "end of mission"
+        if current is State.ENGAGED and c.fault is not None:
+            return State.FAILSAFE, c.fault
         if current is State.ENGAGED and not c.fresh:
-            return State.FAILSAFE, "telemetry timeout"
-        if current is State.FAILSAFE and c.fresh:
+            return State.FAILSAFE, "telemetry timeout" + (f" ({c.stale})" if c.stale else "")
+        if current is State.FAILSAFE and c.fresh and c.fault is None:
             return State.ENGAGED, "telemetry back"
         return current, ""
     # READY
-    if c.blocker is None and c.fresh and c.armed and c.mode_ok and not c.done:
+    ok = c.fresh and c.fault is None
+    if c.blocker is None and ok and c.armed and c.mode_ok and not c.done:
         return State.ENGAGED, f"armed in {c.mode}"
     return State.READY, ""

@@ -24,6 +24,7 @@ class RunStats:
     neutral_setpoints: int = 0
     transitions: Counter[str] = field(default_factory=Counter)
     rx_dropped: int = 0
+    faults: Counter[str] = field(default_factory=Counter)  # ticks that failed safe, by reason
 
 
 def report(d: Daemon) -> dict[str, Any]:
@@ -52,6 +53,7 @@ def report(d: Daemon) -> dict[str, Any]:
         "setpoints": d.stats.setpoints,
         "neutral_setpoints": d.stats.neutral_setpoints,
         "transitions": dict(d.stats.transitions),
+        "faults": dict(d.stats.faults),
         "streams_granted": dict(d.session.rates_asked),
         "telemetry_rates_hz": dict(d.session.rates_received),
         "rejected": dict(rejected),
@@ -96,6 +98,10 @@ def format_report(r: dict[str, Any]) -> list[str]:
         ),
         f"set-points sent: {r['setpoints']} ({r['neutral_setpoints']} neutral)",
     ]
+    if r.get("faults"):
+        lines.append(
+            "faults (neutral sent): " + ", ".join(f"{k} x{v}" for k, v in r["faults"].items())
+        )
     if r.get("csv_dropped"):
         lines.append(f"run log: {r['csv_rows']} rows, {r['csv_dropped']} dropped (disk too slow)")
     est = r.get("current_estimate_m_s")

@@ -44,7 +44,7 @@ from typing import Any, Protocol
 
 from ..clock import Clock, MonotonicClock, Tick, Ticker
 from ..columns import OBSERVER_COLUMNS
-from ..controller import Controller, VesselState
+from ..controller import Controller, LawOutput, VesselState
 from ..current_observer import CurrentObserver
 from ..errors import LinkError
 from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
@@ -64,6 +64,7 @@ log = logging.getLogger("usv_companion.daemon")
 
 COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 HEARTBEAT_PERIOD_S = 1.0
+FAULT_HOLD_S = 1.0  # a fault keeps the daemon in FAILSAFE this long before it retries (s)
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
 
@@ -180,6 +181,7 @@ class Daemon:
         self._last_status_t = -math.inf
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
+        self._fault: tuple[str, float] | None = None  # (reason, until) of the last fault
         if mission is not None:
             self.bind_mission(mission)
 
@@ -459,6 +461,7 @@ class Daemon:
             mode_ok=bool(st and spec and st.custom_mode == spec.mode),
             mode=mode_name(st.custom_mode) if st else "unknown",
             done=self.mission_done,
+            fault=self._fault[0] if self._fault is not None and now < self._fault[1] else None,
         )
 
     def _tick(self, tick: Tick) -> None:
@@ -546,6 +549,15 @@ class Daemon:
         if sp.neutral:
             self.stats.neutral_setpoints += 1
 
+    def _fail(self, reason: str, tick: Tick) -> None:
+        """A fault in this tick: neutral now, FAILSAFE with the reason, held FAULT_HOLD_S."""
+        enc = self.encoder
+        assert enc is not None
+        self._fault = (reason, tick.start + FAULT_HOLD_S)
+        self.stats.faults[reason] += 1
+        self._transition(State.FAILSAFE, reason, tick.start)
+        self._send_setpoint(enc.neutral(self.boot_ms()), tick)
+
     def _control(self, tick: Tick) -> None:
         vs = self.telemetry.state
         enc, mission, ctl = self.encoder, self.mission, self.controller
@@ -557,8 +569,14 @@ class Daemon:
         obs = self.observer_state
         if obs:
             ctl.current = (obs[2], obs[3])
+        s_before, z_before = ctl.s, ctl.z
         step = ctl.step(x, self.period)
         law = step.law
+        bad = _first_non_finite(law)
+        if bad is not None:  # never send it; keep the last good s and z, fail safe at once
+            ctl.s, ctl.z = s_before, z_before
+            self._fail(f"non-finite {bad} from the law", tick)
+            return
         self._last_s_dot = float(law.s_dot)
         path = mission.path
         if step.done and mission.end != "loop":
@@ -576,8 +594,9 @@ class Daemon:
             r_max = self.cfg.guided_max_yaw_rate
             r_ref = guided_rate_reference(law, path.eval(step.s), self.k_g, x, self.vessel)
             r_d = clamp_rate(r_ref, r_max)
-            if math.isnan(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
-                r_d = 0.0
+            if not math.isfinite(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
+                self._fail("non-finite yaw-rate reference r_d", tick)
+                return
         boot = self.boot_ms()
         sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot)
         self._send_setpoint(sp, tick)
@@ -651,3 +670,11 @@ async def run_daemon(
     except LinkError as exc:
         log.error("%s", exc)
         raise
+
+
+def _first_non_finite(law: LawOutput) -> str | None:
+    """The name of the first non-finite command or rate the tick would use, or None."""
+    for name in ("tau_u", "tau_r", "s_dot"):
+        if not math.isfinite(getattr(law, name)):
+            return name
+    return None
