@@ -50,6 +50,9 @@ class VesselModel:
     thruster_y_m : lateral lever arm of each thruster for ``skid``, m.
     thrust_fwd_max_n, thrust_rev_max_n : bollard thrust of one thruster ahead / astern, N.
     length_m : overall length, m (for plots and sanity checks).
+    max_speed_m_s, max_yaw_rate_rad_s : optional explicit plausibility limits of telemetry
+        (speed over ground, m/s; |yaw rate|, rad/s). ``None``: derived from the model by
+        :func:`usv_companion.mavlink.telemetry.plausible_limits`.
     """
 
     name: str
@@ -69,6 +72,8 @@ class VesselModel:
     thrust_fwd_max_n: float = 0.0  # one thruster, ahead (N)
     thrust_rev_max_n: float = 0.0  # one thruster, astern (N)
     length_m: float = 1.0  # overall length (m)
+    max_speed_m_s: float | None = None  # fastest plausible speed over ground (m/s)
+    max_yaw_rate_rad_s: float | None = None  # fastest plausible |yaw rate| (rad/s)
     source: str = ""  # citation of the parameters
 
     def __post_init__(self) -> None:
@@ -108,7 +113,7 @@ def validate_vessel(vessel: VesselModel) -> None:
             f"{where}: field 'm22' ({vessel.m22}) must exceed 'm11' ({vessel.m11}); the yaw law "
             "needs 1 - m11/m22 > 0, which holds for displacement hulls"
         )
-    for name in ("tau_u_max", "tau_r_max"):
+    for name in ("tau_u_max", "tau_r_max", "max_speed_m_s", "max_yaw_rate_rad_s"):
         value = getattr(vessel, name)
         if value is not None and (not math.isfinite(value) or value <= 0):
             raise VesselError(f"{where}: field {name!r} must be positive or absent, got {value!r}")
@@ -198,6 +203,7 @@ OTTER = VesselModel(
 PROFILES: dict[str, VesselModel] = {v.name: v for v in (CYBERSHIP2_PAPER, OTTER)}
 
 _FIELD_NAMES = tuple(f.name for f in fields(VesselModel))
+_OPTIONAL = ("tau_u_max", "tau_u_min", "tau_r_max", "max_speed_m_s", "max_yaw_rate_rad_s")
 
 
 def vessel_from_mapping(data: Mapping[str, Any], name: str = "custom") -> VesselModel:
@@ -219,7 +225,7 @@ def vessel_from_mapping(data: Mapping[str, Any], name: str = "custom") -> Vessel
             if not isinstance(value, str):
                 raise VesselError(f"vessel {name!r}: field {key!r} must be a string")
             continue
-        if value is None and key in ("tau_u_max", "tau_u_min", "tau_r_max"):
+        if value is None and key in _OPTIONAL:
             continue
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise VesselError(f"vessel {name!r}: field {key!r} must be a number, got {value!r}")
