@@ -63,6 +63,7 @@ MAX_RANGE_M = 100_000.0  # farthest plausible distance from the local origin (m)
 LIMIT_MARGIN = 1.5  # plausibility limits are this times the model's steady-state extremes (-)
 CURRENT_ALLOWANCE_M_S = 2.0  # a current adds this much to the speed over ground (m/s)
 POSITION_GATE_M = 10.0  # a fix may be this far off the prediction at no elapsed time (m)
+GATE_REFERENCES = 3  # a fix is gated against each of the last this many good fixes (-)
 
 VELOCITY_MATCH_S = 0.1  # LOCAL_POSITION_NED velocity is used when this close to the position (s)
 TELEMETRY_TIMEOUT_S = 0.5  # default of the daemon's --telemetry-timeout (s)
@@ -271,6 +272,14 @@ class _Candidate:
     off: float
 
 
+def _continues(base: _TimeBase, c: _Candidate) -> bool:
+    """The sample fits ``base``: on its time base and newer than anything accepted on it."""
+    return (
+        -FUTURE_STAMP_S <= c.off - base.offset <= REBASE_SPREAD_S
+        and c.boot_ms > base.last_ms.get(c.mtype, -1)
+    )
+
+
 class VehicleClock:
     """The vehicle's time base, judged frame by frame; no single datagram moves it.
 
@@ -295,7 +304,9 @@ class VehicleClock:
       a short history. Making data look older is the fail-safe direction;
     * the row is behind the base and continues an earlier base in order (stamps newer than the
       newest accepted on it, offsets within ``REBASE_SPREAD_S``): that base is restored
-      ("restored") -- the genuine stream coming back after a flood of future stamps;
+      ("restored") -- the genuine stream coming back after a flood of future stamps. A sample
+      that continues an earlier base and is more than ``REBASE_SPREAD_S`` late on the current
+      one counts as such evidence even when the current base would accept it;
     * the row is behind and its boot instant ``off`` is after the last accepted frame's
       arrival minus ``late_s``: the vehicle booted after we last heard it ("reboot"). A replay
       of old frames fails this (its boot instant is the old one, long before).
@@ -346,7 +357,9 @@ class VehicleClock:
         d = off - base.offset
         last = base.last_ms.get(mtype)
         behind = last is not None and boot_ms < last
-        if -FUTURE_STAMP_S <= d <= self.late_s:
+        if -FUTURE_STAMP_S <= d <= self.late_s and not (
+            d > REBASE_SPREAD_S and any(_continues(old, cand) for old in self._history)
+        ):
             if behind:
                 return Placement(None, "out of order")
             self._row.clear()
@@ -377,9 +390,7 @@ class VehicleClock:
             self._base, event = self._new_base(row), "re-based"
         else:
             for old in reversed(self._history):
-                if abs(off - old.offset) <= REBASE_SPREAD_S and all(
-                    c.boot_ms > old.last_ms.get(c.mtype, -1) for c in row
-                ):
+                if all(_continues(old, c) for c in row):
                     self._history.remove(old)
                     self._history.append(base)
                     for c in row:
@@ -463,7 +474,7 @@ class Telemetry:
     ) -> None:
         self.frame: LocalFrame | None = None
         self.origin_source: str | None = None
-        self._gate: _Position | None = None  # the last good fix, for the position gate
+        self._gate: deque[_Position] = deque(maxlen=GATE_REFERENCES)  # the last good fixes
         if origin is not None:
             self.set_origin(origin[0], origin[1], "mission")
         self.target_system = target_system
@@ -490,7 +501,7 @@ class Telemetry:
         self.frame = LocalFrame(lat_deg, lon_deg)
         self.origin_source = source
         self._pos = None
-        self._gate = None
+        self._gate.clear()
         self.state = None
 
     def reject(self, reason: str) -> None:
@@ -683,18 +694,26 @@ class Telemetry:
         if not self._in_gate(fix):
             self.reject("position jump GLOBAL_POSITION_INT")
             return "reboot" if rebooted else None
-        self._pos = self._gate = fix
+        self._pos = fix
+        self._gate.append(fix)
         return self._stored("GLOBAL_POSITION_INT", t_received, rebooted)
 
     def _in_gate(self, fix: _Position) -> bool:
-        """The fix against the prediction from the last good one (:func:`position_gate_m`)."""
-        ref = self._gate
-        if ref is None:
+        """The fix against the predictions from the last good ones (:func:`position_gate_m`).
+
+        It passes when it is within the gate of any of the last ``GATE_REFERENCES`` good fixes,
+        so one bad fix that slipped through (after an outage, when the gate is wide) does not
+        become the only reference and lock the genuine ones out.
+        """
+        if not self._gate:
             return True
-        dt = fix.t - ref.t
-        px, py = ref.x + ref.vn * max(dt, 0.0), ref.y + ref.ve * max(dt, 0.0)
-        gate = position_gate_m(self.limits, math.hypot(ref.vn, ref.ve), abs(dt))
-        return math.hypot(fix.x - px, fix.y - py) <= gate
+        for ref in self._gate:
+            dt = fix.t - ref.t
+            px, py = ref.x + ref.vn * max(dt, 0.0), ref.y + ref.ve * max(dt, 0.0)
+            gate = position_gate_m(self.limits, math.hypot(ref.vn, ref.ve), abs(dt))
+            if math.hypot(fix.x - px, fix.y - py) <= gate:
+                return True
+        return False
 
     def _local_velocity(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
         vn, ve = float(msg.vx), float(msg.vy)
