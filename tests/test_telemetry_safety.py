@@ -11,6 +11,7 @@ import math
 import pytest
 
 from tests.telemetry_sim import (
+    FRAME,
     LATENCY_S,
     ORIGIN,
     Receiver,
@@ -134,7 +135,7 @@ def test_a_replay_of_old_frames_is_not_a_reboot() -> None:
 
 
 def test_a_reboot_needs_several_frames_and_forgets_mode_and_armed_state() -> None:
-    rx, v = started()
+    rx, _v = started()
     tel = rx.tel
     assert tel.status is not None and tel.status.armed and tel.status.custom_mode == 0
     # the vehicle restarts at t = 1 s: disarmed, in HOLD, its clock from zero
@@ -158,7 +159,7 @@ def test_a_reboot_needs_several_frames_and_forgets_mode_and_armed_state() -> Non
 def test_an_old_style_reboot_frame_alone_no_longer_keeps_the_old_status() -> None:
     # today's main takes one backstep > 5 s for a reboot but keeps armed + MANUAL; now a reboot
     # forgets them, and one frame is not enough for a reboot
-    rx, v = started()
+    rx, _v = started()
     new = Vehicle(boot_at=0.5, armed=False, mode=4)
     run_genuine(rx, new, 0.6, 1.2, drop=frozenset({"HEARTBEAT"}))
     assert rx.tel.reboots == 1
@@ -211,7 +212,6 @@ def test_a_rejected_attitude_makes_attitude_stale_it_is_not_dead_reckoned() -> N
 def _jump(v: Vehicle, t: float, dx: float) -> mavlink2.MAVLink_message:
     msg = v.message("GLOBAL_POSITION_INT", t)
     x, y, *_ = v.pose(t)
-    from tests.telemetry_sim import FRAME
 
     lat, lon = FRAME.to_global(x + dx, y)
     msg.lat, msg.lon = round(lat * 1e7), round(lon * 1e7)
@@ -238,7 +238,7 @@ def test_a_boat_that_really_moved_during_an_outage_is_reacquired() -> None:
     for t, kind in v.schedule(20.0, 20.5):
         msg = _jump(v, t, 100.0) if kind == "GLOBAL_POSITION_INT" else v.message(kind, t)
         rx.deliver(pack(msg), t + LATENCY_S)
-    assert 100.0 < limits.position_gate_m + (limits.max_speed_m_s + 1.5) * 20.0
+    assert limits.position_gate_m + (limits.max_speed_m_s + 1.5) * 20.0 > 100.0
     assert tel.rejected["position jump GLOBAL_POSITION_INT"] == 0
     assert tel.stale_input(20.5, TIMEOUT) is None
     st = tel.state
@@ -249,7 +249,7 @@ def test_a_boat_that_really_moved_during_an_outage_is_reacquired() -> None:
 
 
 def test_the_lead_declares_stale_one_tick_early_so_neutral_goes_out_within_the_timeout() -> None:
-    rx, v = started()
+    rx, _v = started()
     tel = rx.tel
     ages = tel.input_ages(0.0)
     oldest = max(a for a in ages.values() if a is not None)
