@@ -1,0 +1,129 @@
+"""The daemon against the real autopilot: ArduPilot Rover 4.7 SITL (boat frames), each test in
+its own network namespace (tests/support/ardupilot.py). Skipped, with the reason, when
+ARDUPILOT_SITL is not set or ``unshare -n`` is not permitted."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pymap3d
+import pytest
+from pymavlink import mavutil
+
+from tests.support.ardupilot import (
+    HOME_LAT_DEG,
+    HOME_LON_DEG,
+    PORT_SERIAL0,
+    ArduPilotSitl,
+    ardupilot_sitl,
+    read_param,
+    request_interval,
+    wait_message,
+)
+
+__all__ = ["ardupilot_sitl"]  # the fixture, imported for pytest
+
+pytestmark = [pytest.mark.ardupilot, pytest.mark.slow]
+
+MISSION = "missions/paper-case2-line.yaml"
+# The mission's line, local frame (x north, y east, m) about its origin 63.4389, 10.3990 (= home)
+LINE_FROM = np.array([0.0, 0.0])
+LINE_TO = np.array([400.0, 400.0])
+SETTLE_S = 30.0  # from ENGAGED to the start of the steady window (s, wall = simulated)
+WINDOW_S = 25.0  # length of the steady window (s)
+Y_E_BOUND_M = 5.0
+
+# SERVOn_FUNCTION values (ArduPilot libraries/SRV_Channel/SRV_Channel.h, enum Aux_servo_function_t)
+GROUND_STEERING = 26
+THROTTLE = 70
+THROTTLE_LEFT = 73
+THROTTLE_RIGHT = 74
+
+
+@pytest.mark.parametrize(
+    ("ardupilot_sitl", "servo1", "servo3"),
+    [
+        ("motorboat", GROUND_STEERING, THROTTLE),
+        ("motorboat-skid", THROTTLE_LEFT, THROTTLE_RIGHT),
+    ],
+    indirect=["ardupilot_sitl"],
+)
+def test_parameters_from_the_vehicle(ardupilot_sitl: ArduPilotSitl, servo1: int, servo3: int):
+    link = ardupilot_sitl.link
+    gcs = read_param(link, "MAV_GCS_SYSID")
+    name = "MAV_GCS_SYSID"
+    if gcs is None:  # ArduPilot before 4.7
+        gcs, name = read_param(link, "SYSID_MYGCS"), "SYSID_MYGCS"
+    print(f"\n{ardupilot_sitl.frame}: ready (EKF absolute position) after "
+          f"{ardupilot_sitl.ready_s:.1f} s; {name}={gcs}")
+    assert gcs == 255, f"{name} read {gcs}, calm-boat.parm sets 255"
+    assert read_param(link, "SERVO1_FUNCTION") == servo1
+    assert read_param(link, "SERVO3_FUNCTION") == servo3
+    assert read_param(link, "SIM_SPEEDUP") == 1.0
+
+
+def _cross_track(lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    """(along-track s, cross-track y_e) of a position to the mission's line (m); y_e > 0 to the
+    right of the line's direction (NED: x north, y east)."""
+    n, e, _ = pymap3d.geodetic2ned(lat_deg, lon_deg, 0.0, HOME_LAT_DEG, HOME_LON_DEG, 0.0)
+    d = LINE_TO - LINE_FROM
+    t = d / np.linalg.norm(d)
+    p = np.array([n, e]) - LINE_FROM
+    return float(p @ t), float(t[0] * p[1] - t[1] * p[0])
+
+
+def test_daemon_follows_the_line_on_ardupilot(ardupilot_sitl: ArduPilotSitl):
+    sitl = ardupilot_sitl
+    obs = sitl.link  # observer on SERIAL1 (5762): ArduPilot's own telemetry
+    request_interval(obs, mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10.0)
+    request_interval(obs, mavutil.mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 10.0)
+    daemon = sitl.run_daemon(
+        "--connect",
+        f"tcp:127.0.0.1:{PORT_SERIAL0}",
+        "--mission",
+        MISSION,
+        "--output",
+        "manual-rc",
+        "--auto-engage",
+    )
+    t_start = time.monotonic()
+    t_engaged, _ = daemon.wait_for_line("-> ENGAGED", timeout=30)
+    engage_s = t_engaged - t_start
+
+    samples: list[tuple[float, float, float]] = []  # (t from ENGAGED, s, y_e)
+    end = t_engaged + SETTLE_S + WINDOW_S
+    while (now := time.monotonic()) < end:
+        msg = wait_message(obs, "GLOBAL_POSITION_INT", end - now)
+        if msg is None:
+            break
+        s, y_e = _cross_track(msg.lat * 1e-7, msg.lon * 1e-7)
+        samples.append((time.monotonic() - t_engaged, s, y_e))
+    assert daemon.proc.poll() is None, "the daemon stopped:\n" + daemon.log()
+    arr = np.array(samples)
+    steady = arr[arr[:, 0] >= SETTLE_S]
+    assert len(steady) > 5 * WINDOW_S, f"only {len(steady)} GLOBAL_POSITION_INT in the window"
+    rms = math.sqrt(float(np.mean(steady[:, 2] ** 2)))
+    mean = float(np.mean(steady[:, 2]))
+    speed = (steady[-1, 1] - steady[0, 1]) / (steady[-1, 0] - steady[0, 0])
+    print(
+        f"\nengaged {engage_s:.1f} s after start; steady y_e ({SETTLE_S:.0f}-"
+        f"{SETTLE_S + WINDOW_S:.0f} s after ENGAGED, {len(steady)} samples): "
+        f"RMS {rms:.3f} m, mean {mean:+.3f} m, max |y_e| {np.max(np.abs(steady[:, 2])):.3f} m; "
+        f"speed along the line {speed:.2f} m/s; s {steady[0, 1]:.0f} -> {steady[-1, 1]:.0f} m"
+    )
+    assert np.max(np.abs(steady[:, 2])) < Y_E_BOUND_M, "cross-track error not bounded"
+    assert steady[-1, 1] - steady[0, 1] > 0.5 * WINDOW_S, "the boat did not move along the line"
+
+    # SIGTERM: the daemon leaves the throttle at neutral (SERVO3 = trim 1500 on a rudder boat)
+    busy = wait_message(obs, "SERVO_OUTPUT_RAW", 2.0)
+    assert busy is not None and abs(busy.servo3_raw - 1500) > 20, "no thrust while engaged?"
+    code = daemon.terminate(timeout=10)
+    neutral = wait_message(
+        obs, "SERVO_OUTPUT_RAW", 3.0, lambda m: abs(m.servo3_raw - 1500) <= 20
+    )
+    assert "shutdown: neutral set-point sent" in daemon.log()
+    assert neutral is not None, "throttle did not return to neutral after SIGTERM"
+    print(f"SIGTERM: exit {code}; SERVO3 {busy.servo3_raw} -> {neutral.servo3_raw} us")
+    assert code == 0
