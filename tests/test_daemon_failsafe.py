@@ -50,9 +50,11 @@ def test_link_loss_gives_a_neutral_set_point_within_half_a_second_then_resumes()
             lambda m: is_override(m) and is_neutral(m), 2.0, t_cut, "neutral set-point"
         )
         assert neutral.t - t_cut <= 0.5
-        t_fs, _ = await rig.wait_for_line("-> FAILSAFE: telemetry timeout", 2.0, start=mark)
-        # on time: the first tick after the newest sample got older than --telemetry-timeout
-        assert 0.3 < t_fs - last_telemetry <= 0.3 + 0.02 + 1e-9
+        t_fs, line = await rig.wait_for_line("-> FAILSAFE: telemetry timeout", 2.0, start=mark)
+        assert "s old)" in line  # names the stale input
+        # on time: the last tick before the newest sample gets older than --telemetry-timeout,
+        # so that the neutral set-point goes out within it (issue 11, item 9)
+        assert 0.3 - 0.02 - 1e-9 < t_fs - last_telemetry <= 0.3 + 1e-9
         assert neutral.t == pytest.approx(t_fs, abs=1e-9)
         # no link at all: it stops sending set-points (the vehicle's own timeout takes over),
         # while its heartbeat goes on
@@ -281,5 +283,73 @@ def test_a_non_finite_law_output_sends_neutral_and_fails_safe_with_the_reason() 
         assert t_back - t_fs >= FAULT_HOLD_S - 1e-9
         await rig.wait_for(is_steering, 1.0, t_back, "steering set-point")
         assert rig.daemon.stats.faults == {"non-finite tau_r from the law": 1}
+
+    run_fake(CASE2, scenario, auto_engage=True, telemetry_timeout=0.3)
+
+
+@pytest.mark.parametrize(
+    ("lost", "named"),
+    [
+        ({"ATTITUDE"}, "ATTITUDE"),
+        ({"GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"}, "GLOBAL_POSITION_INT"),
+    ],
+)
+def test_losing_one_stream_sends_neutral_within_the_timeout_naming_it(
+    lost: set[str], named: str
+) -> None:
+    """Every input the law uses has its own age: losing only attitude, or only position, is a
+    telemetry timeout (it used to be dead-reckoned without limit: 399 steering set-points in
+    8 s and a spinning boat). Steering resumes within 1 s of the stream coming back."""
+
+    async def scenario(rig: FakeRig) -> None:
+        t0 = await rig.wait_engaged()
+        await rig.run_until(t0 + 1.0)
+        vehicle = rig.vehicle
+        mark = rig.line_count()
+        t_cut = rig.clock.now()
+        last = max(s.t for s in vehicle.sent if s.msg.get_type() in lost)
+        vehicle.drop_types = set(lost)
+        t_fs, line = await rig.wait_for_line("-> FAILSAFE: telemetry timeout", 1.0, start=mark)
+        assert named in line
+        assert t_fs - last <= 0.3 + 1e-9
+        neutral = await rig.wait_for(
+            lambda m: is_override(m) and is_neutral(m), 0.5, t_cut, "neutral set-point"
+        )
+        assert neutral.t - last <= 0.3 + 1e-9
+        await rig.run_until(t_cut + 3.0)
+        # nothing but neutral while the stream is gone
+        sent = vehicle.seen("RC_CHANNELS_OVERRIDE", after=t_fs)
+        assert [s for s in sent if is_steering(s.msg)] == []
+        t_back = rig.clock.now()
+        vehicle.drop_types = set()
+        t_eng, _ = await rig.wait_for_line("-> ENGAGED: telemetry back", 1.0, start=mark)
+        assert t_eng - t_back <= 1.0
+        await rig.wait_for(is_steering, 1.0, t_back, "steering set-point")
+
+    run_fake(CASE2, scenario, auto_engage=True, telemetry_timeout=0.3)
+
+
+def test_after_a_vehicle_reboot_nothing_steers_on_the_old_heartbeat() -> None:
+    """The rebooted vehicle streams again at once but is disarmed in HOLD, and its next
+    heartbeat is up to a second away: the daemon forgets mode and arming when it sees the new
+    time base, so no steering set-point goes to the new vehicle (68 went before)."""
+
+    async def scenario(rig: FakeRig) -> None:
+        t0 = await rig.wait_engaged()
+        await rig.run_until(t0 + 1.3)  # between two heartbeats
+        mark = rig.line_count()
+        t_reboot = rig.clock.now()
+        rig.vehicle.reboot(keep_streams=True)
+        t_seen, _ = await rig.wait_for_line("vehicle rebooted", 0.5, start=mark)
+        await rig.run_until(t_reboot + 2.5)
+        steering = [
+            s
+            for s in rig.vehicle.seen("RC_CHANNELS_OVERRIDE", after=t_seen + 0.02)
+            if is_steering(s.msg)
+        ]
+        assert steering == []
+        assert rig.daemon.state.value in ("READY", "WAITING_LINK")
+        assert t_seen - t_reboot <= 0.25
+        assert rig.vehicle.seen("STATUSTEXT", after=t_reboot)
 
     run_fake(CASE2, scenario, auto_engage=True, telemetry_timeout=0.3)

@@ -161,6 +161,7 @@ class FakeVehicle:
         self.params: dict[str, float] = {"MAV_GCS_SYSID": 255.0, "MAV_GCS_SYSID_HI": 0.0}
         self.intervals_s: dict[int, float] = {}  # message id -> period (s)
         self.cut = False  # drop everything both ways
+        self.drop_types: set[str] = set()  # message types the vehicle's link loses (one stream)
         self.ignore_commands: dict[int, int] = {}  # command id -> how many to leave unanswered
         self.missions = MissionServer(round(origin[0] * 1e7), round(origin[1] * 1e7))
         self.answer_missions = True  # False: the mission protocol goes unanswered
@@ -208,12 +209,14 @@ class FakeVehicle:
         """The operator (or the RC transmitter) changes the mode."""
         self.mode = mode
 
-    def reboot(self) -> None:
-        """The autopilot restarts: boot time from zero, disarmed, streams back to none."""
+    def reboot(self, keep_streams: bool = False) -> None:
+        """The autopilot restarts: boot time from zero, disarmed, streams back to none (or,
+        with ``keep_streams``, back to the rates it had, as saved SRx rates would give)."""
         self._t_boot = self.clock.now()
         self.armed = False
         self.mode = mavlink2.ROVER_MODE_HOLD
-        self.intervals_s.clear()
+        if not keep_streams:
+            self.intervals_s.clear()
 
     def seen(self, mtype: str, after: float = -math.inf) -> list[Seen]:
         """Messages of one type the vehicle received after fake time ``after``."""
@@ -237,7 +240,7 @@ class FakeVehicle:
         return round(1e3 * (self.clock.now() - self._t_boot)) & 0xFFFFFFFF
 
     def send(self, msg: MAVMessage) -> None:
-        if self.cut or self._loop is None:
+        if self.cut or self._loop is None or msg.get_type() in self.drop_types:
             return
         self._mav.send(msg)
         self.sent.append(Seen(self.clock.now(), msg))

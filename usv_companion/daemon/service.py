@@ -149,7 +149,12 @@ class Daemon:
         self.period = 1.0 / settings.rate
         self.state = State.WAITING_LINK
         self.stats = RunStats()
-        self.telemetry = Telemetry(target_system=settings.target_sysid)
+        # plausibility limits from the hull; an input older than the timeout is stale on its own
+        self.telemetry = Telemetry(
+            target_system=settings.target_sysid,
+            vessel=vessel,
+            timeout=settings.telemetry_timeout,
+        )
         self.inputs = InputHistory()
         self.ticker = Ticker(self.clock, self.period, on_tick=self._on_tick)
         self.link: Link | None = None
@@ -386,7 +391,11 @@ class Daemon:
             log.info("vehicle says: %s", msg.text)
             return
         kind = tel.update(msg, t)
-        if kind == "status":
+        if kind == "reboot":
+            # mode and arming are forgotten until a fresh heartbeat: nothing steers on them
+            log.warning("vehicle rebooted: waiting for its heartbeat before steering again")
+            self.statustext("USV: vehicle reboot seen", mavlink2.MAV_SEVERITY_WARNING)
+        elif kind == "status":
             self.session.on_status()
         elif kind == "home":
             self.session.on_home()
@@ -449,13 +458,14 @@ class Daemon:
         link_up = self.last_vehicle_t is not None and (
             now - self.last_vehicle_t <= self.cfg.link_timeout
         )
-        age = tel.age(now)
-        fresh = age is not None and age <= self.cfg.telemetry_timeout
+        # look one tick ahead, so that neutral goes out within the timeout (issue 11, item 9)
+        stale = tel.stale_input(now, self.cfg.telemetry_timeout, lead=self.period)
         st = tel.status
         spec = self.encoder.spec if self.encoder is not None else None
         return Conditions(
             link_up=link_up,
-            fresh=fresh,
+            fresh=stale is None,
+            stale=stale,
             blocker=self.blocker,
             armed=bool(st and st.armed),
             mode_ok=bool(st and spec and st.custom_mode == spec.mode),
