@@ -7,7 +7,8 @@
   (matplotlib, imported only here).
 * ``convert IN OUT``: between our YAML, QGC ``.plan`` and QGC WPL 110 (``.waypoints``/``.txt``),
   by file extension.
-* ``upload FILE --connect URL``: the mission protocol with progress, failures by name.
+* ``upload FILE --connect URL``: the mission protocol with progress, failures by name; the
+  mission is then read back and compared item by item (``--no-verify`` skips that).
 * ``download --connect URL --out FILE.yaml`` (or ``.plan``/``.waypoints``).
 
 ``upload`` and ``download`` speak over the daemon's own asyncio link
@@ -77,6 +78,12 @@ def register(sub: Any) -> None:
         default=0.5,
         metavar="M",
         help="cross-track tolerance for sampling arcs and curves into waypoints (default 0.5 m)",
+    )
+    u.add_argument(
+        "--no-verify",
+        dest="verify",
+        action="store_false",
+        help="do not read the mission back to check that the vehicle holds what was sent",
     )
     u.add_argument("-v", "--verbose", action="store_true", help="print every protocol message")
     u.set_defaults(func=cmd_upload)
@@ -452,12 +459,18 @@ def cmd_upload(args: argparse.Namespace) -> int:
     except MissionError as exc:
         _out(exc.format())
         return EXIT_INVALID
-    got = _exchange(args, "upload", lambda ex: ex.upload(items))
+    verify = getattr(args, "verify", True)
+    got = _exchange(args, "upload", lambda ex: ex.upload(items, verify))
     if got is None:
         return EXIT_FAILED
+    checked = (
+        f", verified (read back in {got.verify_seconds:.2f} s)"
+        if got.verified
+        else ", not verified (--no-verify)"
+    )
     _out(
         f"uploaded {len(items)} items in {got.seconds:.2f} s ({got.resends} resends): "
-        "MAV_MISSION_ACCEPTED"
+        f"MAV_MISSION_ACCEPTED{checked}"
     )
     return EXIT_OK
 

@@ -44,6 +44,7 @@ from .protocol import (
     Progress,
     Transfer,
     Uploader,
+    compare_items,
     mission_from_items,
 )
 
@@ -180,13 +181,37 @@ class MissionExchange:
         self.last_transfer = Transfer(down.items, down.finished_at - down.started_at, down.resends)
         return down.items
 
-    async def upload(self, items: Sequence[MissionItem]) -> Transfer:
-        """Upload ``items`` (seq 0 = home). Raises ProtocolError naming the failure."""
+    async def upload(self, items: Sequence[MissionItem], verify: bool = True) -> Transfer:
+        """Upload ``items`` (seq 0 = home); with ``verify``, then read the mission back over
+        the same link and compare it item by item (:func:`.protocol.compare_items`): a
+        MISSION_ACK ACCEPTED alone does not show that the vehicle holds *this* mission.
+
+        Raises
+        ------
+        ProtocolError
+            Naming the failure: the upload's, the read-back's, or the first item and field
+            where the vehicle's mission differs from ``items``.
+        """
+        items = list(items)
         up = Uploader(
-            *self.target, self.timeout_s, self.retries, self.progress, self.log, items=list(items)
+            *self.target, self.timeout_s, self.retries, self.progress, self.log, items=items
         )
         await self._drive(up)
-        self.last_transfer = Transfer(list(items), up.finished_at - up.started_at, up.resends)
+        seconds = up.finished_at - up.started_at
+        self.last_transfer = Transfer(items, seconds, up.resends)
+        if not verify:
+            return self.last_transfer
+        down = Downloader(*self.target, self.timeout_s, self.retries, None, self.log)
+        try:
+            await self._drive(down)
+        except ProtocolError as exc:
+            raise ProtocolError(
+                f"the upload was accepted, but reading it back to verify it failed: {exc}"
+            ) from exc
+        compare_items(items, down.items, down.sources)
+        self.last_transfer = Transfer(
+            items, seconds, up.resends, True, down.finished_at - down.started_at
+        )
         return self.last_transfer
 
 
@@ -393,10 +418,11 @@ def transfer(
 
 
 def upload_mission(
-    url: str, items: Sequence[MissionItem], opts: LinkOptions | None = None
+    url: str, items: Sequence[MissionItem], opts: LinkOptions | None = None, verify: bool = True
 ) -> Transfer:
-    """Open ``url``, upload ``items``, close (see :func:`transfer`)."""
-    return transfer(url, lambda ex: ex.upload(items), opts)
+    """Open ``url``, upload ``items`` (verified, see :meth:`MissionExchange.upload`), close
+    (see :func:`transfer`)."""
+    return transfer(url, lambda ex: ex.upload(items, verify), opts)
 
 
 def download_mission(url: str, opts: LinkOptions | None = None) -> Transfer:

@@ -332,6 +332,10 @@ def items_to_document(
                 run_speed = speed
             continue
         if cmd == DO_JUMP:
+            if not math.isfinite(it.param1):
+                raise MissionError(
+                    f"item {it.seq}: DO_JUMP has no target item (param1 is {it.param1:g})"
+                )
             target = int(it.param1)
             later_nav = any(b.command in (NAV_WAYPOINT, NAV_LOITER_TURNS) for b in body[k + 1 :])
             to_start = first_nav_seq is not None and 1 <= target <= first_nav_seq
