@@ -6,14 +6,18 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import os
 import random
+import re
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -428,3 +432,286 @@ def test_a_lost_accept_after_the_invalid_sequence_shortcut_is_confirmed_by_the_c
     count = mavlink2.MAVLink_mission_count_message(255, 190, len(items), 0)
     up.handle(_from_vehicle(count), 20.2)
     assert up.done and up.error is None and up.verified
+
+
+# ---------------------------------------------------------------- hostile vehicles (issue 11.5)
+
+
+class ReRequester:
+    """A vehicle that answers MISSION_COUNT and every item with requests from ``pattern``
+    (e.g. item 0 for ever): always answering, never progressing."""
+
+    def __init__(self, pattern: tuple[int, ...] = (0,)) -> None:
+        self.pattern = pattern
+        self.n = 0
+
+    def handle(self, msg, reply, now: float) -> bool:
+        if msg.get_type() in ("MISSION_COUNT", "MISSION_ITEM_INT"):
+            seq = self.pattern[self.n % len(self.pattern)]
+            self.n += 1
+            reply(mavlink2.MAVLink_mission_request_int_message(255, 190, seq, 0))
+        return True
+
+    def update(self, now: float) -> None:
+        pass
+
+
+@pytest.mark.parametrize("pattern", [(0,), (0, 1)])
+def test_a_vehicle_that_keeps_re_requesting_fails_by_name_in_bounded_time(pattern):
+    items = items_of("paper-case2-line.yaml")
+    up = Uploader(*VEHICLE, timeout_s=1.0, retries=8, items=items)
+    t = run(up, ReRequester(pattern), max_time=60.0)
+    assert re.fullmatch(
+        rf"the vehicle requested item [{''.join(map(str, pattern))}] \d+ times without "
+        rf"progress for 9\.0 s \(no MISSION_REQUEST for item {max(pattern) + 1}\)",
+        str(up.error),
+    ), up.error
+    assert 9.0 <= t <= 9.05  # (retries + 1) x timeout after the last progress
+
+
+def test_a_re_requesting_vehicle_fails_on_fake_time_through_the_exchange():
+    items = items_of("paper-case2-line.yaml")
+    err, peer, t = on_fake_time(
+        lambda ex: ex.upload(items), vehicle=ReRequester(), timeout_s=1.0, retries=9, step=0.1
+    )
+    assert isinstance(err, ProtocolError), err
+    n = peer.sent.count("MISSION_ITEM_INT")
+    assert n > 50  # the vehicle really kept asking, every 0.1 s step or faster
+    assert str(err).startswith(f"the vehicle requested item 0 {n - 1} times without progress")
+    assert "for 10.0 s (no MISSION_REQUEST for item 1)" in str(err)
+    assert t == pytest.approx(10.0, abs=0.1)
+
+
+class BadItemVehicle:
+    """Answers a download with a mission of ``len(items)`` whose items it sends as given:
+    ``items[k]`` is a function (seq) -> message."""
+
+    def __init__(self, items) -> None:
+        self.items = items
+
+    def handle(self, msg, reply, now: float) -> bool:
+        if msg.get_type() == "MISSION_REQUEST_LIST":
+            reply(mavlink2.MAVLink_mission_count_message(255, 190, len(self.items), 0))
+        elif msg.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            reply(self.items[msg.seq](msg.seq))
+        return True
+
+    def update(self, now: float) -> None:
+        pass
+
+
+NAN = float("nan")
+
+
+def legacy(cmd=16, frame=3, x=63.44, y=10.4, z=0.0, p=(0.0, 0.0, 0.0, 0.0)):
+    return lambda seq: mavlink2.MAVLink_mission_item_message(
+        255, 190, seq, frame, cmd, 0, 1, *p, x, y, z, 0
+    )
+
+
+def item_int(cmd=16, frame=3, x=634400000, y=104000000, z=0.0, p=(0.0, 0.0, 0.0, 0.0)):
+    return lambda seq: mavlink2.MAVLink_mission_item_int_message(
+        255, 190, seq, frame, cmd, 0, 1, *p, x, y, z, 0
+    )
+
+
+HOME = legacy(frame=0)
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        (
+            legacy(x=NAN, y=NAN),
+            "MISSION_ITEM seq 1 (MAV_CMD_NAV_WAYPOINT) has x (latitude) = nan",
+        ),
+        (legacy(y=NAN), "MISSION_ITEM seq 1 (MAV_CMD_NAV_WAYPOINT) has y (longitude) = nan"),
+        (legacy(x=91.0), "has x (latitude) = 91.0: out of range (at most 90 degrees)"),
+        (legacy(p=(0.0, float("inf"), 0.0, 0.0)), "has param2 = inf: infinite"),
+        (legacy(z=float("-inf")), "MISSION_ITEM seq 1 (MAV_CMD_NAV_WAYPOINT) has z = -inf"),
+        (
+            item_int(x=1_900_000_000),
+            "MISSION_ITEM_INT seq 1 (MAV_CMD_NAV_WAYPOINT) has x (latitude) = 1900000000",
+        ),
+        (legacy(cmd=178, frame=2, x=1e30), "has x = 1e+30: does not fit the int32"),
+    ],
+)
+def test_a_bad_item_fails_the_download_by_name_not_with_a_traceback(bad, message):
+    down = download(BadItemVehicle([HOME, bad, legacy()]), max_time=5.0)
+    assert isinstance(down.error, ProtocolError)
+    assert str(down.error).startswith("the vehicle sent a bad mission item: ")
+    assert message in str(down.error)
+    assert len(down.items) == 1  # stopped at the bad item
+
+
+def test_a_nan_item_fails_the_exchange_download_with_a_protocol_error():
+    vehicle = BadItemVehicle([HOME, legacy(x=NAN, y=NAN)])
+    err, peer, _ = on_fake_time(lambda ex: ex.download(), vehicle=vehicle)
+    assert isinstance(err, ProtocolError), err
+    assert "MISSION_ITEM seq 1 (MAV_CMD_NAV_WAYPOINT) has x (latitude) = nan" in str(err)
+    assert "MISSION_ACK" not in peer.sent  # a failed download is not acknowledged
+
+
+def test_nan_where_mavlink_allows_it_is_kept_as_the_default():
+    """common.xml: NaN (float) / INT32_MAX (integer) mark optional/default values."""
+    speed_no_xy = legacy(cmd=178, frame=2, x=NAN, y=NAN, p=(1.0, 2.0, -1.0, NAN))
+    yaw_default = legacy(p=(0.0, 0.0, 0.0, NAN), z=NAN)
+    down = download(BadItemVehicle([HOME, speed_no_xy, yaw_default, legacy(x=63.45)]))
+    assert down.error is None, down.error
+    speed, wp = down.items[1], down.items[2]
+    assert (speed.x, speed.y) == (2**31 - 1, 2**31 - 1)  # MISSION_ITEM_INT's "no value"
+    assert speed.param2 == 2.0 and np.isnan(speed.param4)
+    assert np.isnan(wp.param4) and np.isnan(wp.z) and wp.x == round(float(np.float32(63.44)) * 1e7)
+
+
+def test_a_do_jump_without_a_target_is_a_mission_error_not_a_value_error():
+    from usv_companion.errors import MissionError
+    from usv_companion.mission.protocol import mission_from_items
+
+    jump = legacy(cmd=177, frame=2, x=0.0, y=0.0, p=(NAN, -1.0, 0.0, 0.0))
+    down = download(BadItemVehicle([HOME, legacy(), legacy(x=63.45), jump]))
+    assert down.error is None
+    with pytest.raises(MissionError, match=r"item 3: DO_JUMP has no target item \(param1 is nan\)"):
+        mission_from_items(down.items)
+
+
+@st.composite
+def vehicle_replies(draw):
+    """A mission download's worth of hostile MISSION_ITEM / MISSION_ITEM_INT answers."""
+    floats = st.floats(allow_nan=True, allow_infinity=True, width=32)
+    n = draw(st.integers(1, 5))
+    out = []
+    for _ in range(n):
+        cmd = draw(st.sampled_from([16, 17, 18, 19, 177, 178, 203, 0, 65535]))
+        frame = draw(st.sampled_from([0, 2, 3, 5, 6, 1, 255]))
+        p = tuple(draw(floats) for _ in range(4))
+        z = draw(floats)
+        if draw(st.booleans()):
+            x, y = draw(floats), draw(floats)
+            out.append(legacy(cmd, frame, x, y, z, p))
+        else:
+            x = draw(st.integers(-(2**31), 2**31 - 1))
+            y = draw(st.integers(-(2**31), 2**31 - 1))
+            out.append(item_int(cmd, frame, x, y, z, p))
+    return out
+
+
+@settings(max_examples=150, deadline=None)
+@given(vehicle_replies())
+def test_no_vehicle_reply_raises_anything_but_a_named_error(replies):
+    """The download and the conversion ``run --mission vehicle`` makes of it: a ProtocolError
+    or a MissionError (both end the command by name), never another exception."""
+    from usv_companion.errors import UsvError
+    from usv_companion.mission.protocol import mission_from_items
+
+    down = download(BadItemVehicle(replies), max_time=5.0)
+    if down.error is not None:
+        assert isinstance(down.error, ProtocolError)
+        return
+    assert len(down.items) == len(replies)
+    with contextlib.suppress(UsvError):  # a MissionError or another named error: fine
+        mission_from_items(down.items)
+
+
+# ---------------------------------------------------------------- verified upload
+
+
+class KeepsOldMission:
+    """The SITL's MissionServer, but a completed upload is acknowledged and then dropped:
+    the vehicle keeps the mission it had (the same length, so a count check passes)."""
+
+    def __init__(self, vehicle: MissionServer) -> None:
+        self.vehicle = vehicle
+
+    def handle(self, msg, reply, now: float) -> bool:
+        before = list(self.vehicle.items)
+        ok = self.vehicle.handle(msg, reply, now)
+        if self.vehicle.items != before and before:
+            self.vehicle.items = before
+        return ok
+
+    def update(self, now: float) -> None:
+        self.vehicle.update(now)
+
+
+def shifted(items: list[MissionItem], seq: int, dx: int) -> list[MissionItem]:
+    out = list(items)
+    out[seq] = dataclasses.replace(out[seq], x=out[seq].x + dx)
+    return out
+
+
+def test_an_upload_the_vehicle_does_not_keep_fails_verification_by_item_and_field():
+    old = items_of("paper-case2-line.yaml")
+    new = shifted(old, 2, 1)  # 1e-7 degree: the smallest difference there is
+    v = server()
+    got, _, _ = on_fake_time(lambda ex: ex.upload(old), vehicle=v)
+    assert got.verified
+    err, peer, _ = on_fake_time(lambda ex: ex.upload(new), vehicle=KeepsOldMission(v))
+    assert isinstance(err, ProtocolError), err
+    assert str(err) == (
+        f"verification failed: item 2 (MAV_CMD_NAV_WAYPOINT) differs in x: sent {new[2].x}, "
+        f"the vehicle holds {old[2].x}"
+    )
+    assert "MISSION_REQUEST_LIST" in peer.sent  # it read the mission back
+
+
+def test_a_verified_upload_reads_back_over_the_same_exchange_and_says_so():
+    items = items_of("harbour-tour.yaml")
+    v = server()
+    got, peer, _ = on_fake_time(lambda ex: ex.upload(items), 0.2, 3, v, timeout_s=0.5)
+    assert isinstance(got, Transfer), got
+    assert got.verified and got.verify_seconds > 0 and got.resends > 0
+    first_list = peer.sent.index("MISSION_REQUEST_LIST")
+    assert "MISSION_COUNT" in peer.sent[:first_list]  # the read-back follows the upload
+    assert peer.sent[-1] == "MISSION_ACK"
+    plain, peer, _ = on_fake_time(lambda ex: ex.upload(items, verify=False), vehicle=server())
+    assert not plain.verified and "MISSION_REQUEST_LIST" not in peer.sent
+
+
+def _it(**kw) -> MissionItem:
+    base = {"seq": 1, "command": 16, "frame": 3, "x": 634389123, "y": 103990456}
+    return MissionItem(**{**base, **kw})
+
+
+@pytest.mark.parametrize(
+    ("sent", "held", "source", "diff"),
+    [
+        (_it(), _it(), "MISSION_ITEM_INT", None),
+        (_it(frame=6), _it(frame=3), "MISSION_ITEM_INT", None),  # AP reports the plain frame
+        (
+            _it(frame=3),
+            _it(frame=0),
+            "MISSION_ITEM_INT",
+            ("frame", "MAV_FRAME_GLOBAL_RELATIVE_ALT", "MAV_FRAME_GLOBAL"),
+        ),
+        (_it(command=178, frame=2), _it(command=178, frame=0), "MISSION_ITEM_INT", None),
+        (
+            _it(command=178),
+            _it(command=16),
+            "MISSION_ITEM_INT",
+            ("command", "MAV_CMD_DO_CHANGE_SPEED", "MAV_CMD_NAV_WAYPOINT"),
+        ),
+        (_it(param2=1.2), _it(param2=float(np.float32(1.2))), "MISSION_ITEM_INT", None),
+        (_it(param2=1.2), _it(param2=1.3), "MISSION_ITEM_INT", ("param2", "1.2", "1.3")),
+        (_it(param4=NAN), _it(param4=0.0), "MISSION_ITEM_INT", None),  # NaN: the default
+        (_it(param4=0.0), _it(param4=NAN), "MISSION_ITEM_INT", ("param4", "0", "nan")),
+        (_it(y=103990457), _it(), "MISSION_ITEM_INT", ("y", "103990457", "103990456")),
+        (_it(), _it(x=round(float(np.float32(63.4389123)) * 1e7)), "MISSION_ITEM", None),
+        (_it(), _it(x=634389123 + 200), "MISSION_ITEM", ("x", "634389123", "634389323")),
+        (_it(z=2.345), _it(z=2.34), "MISSION_ITEM_INT", None),  # AP keeps centimetres
+        (_it(z=2.345), _it(z=2.2), "MISSION_ITEM_INT", ("z", "2.345", "2.2")),
+    ],
+)
+def test_item_difference_compares_as_the_vehicle_stores(sent, held, source, diff):
+    from usv_companion.mission.protocol import item_difference
+
+    assert item_difference(sent, held, source) == diff
+
+
+def test_compare_items_names_a_count_mismatch():
+    from usv_companion.mission.protocol import compare_items
+
+    items = items_of("paper-case2-line.yaml")
+    with pytest.raises(ProtocolError, match="the vehicle holds 3 items, not the 4 uploaded"):
+        compare_items(items, items[:3])
+    compare_items(items, [dataclasses.replace(items[0], x=1), *items[1:]])  # home: its own

@@ -135,9 +135,10 @@ def item_from_message(msg: Any) -> MissionItem:
     seq, command, frame = int(msg.seq), int(msg.command), int(msg.frame)
 
     def bad(name: str, value: float, why: str) -> ProtocolError:
+        shown = from_float32(value) if isinstance(value, float) else value  # as it was sent
         return ProtocolError(
             f"the vehicle sent a bad mission item: {mtype} seq {seq} "
-            f"({_command_label(command)}) has {name} = {value!r}: {why}"
+            f"({_command_label(command)}) has {name} = {shown!r}: {why}"
         )
 
     floats = {}
