@@ -278,3 +278,100 @@ def test_fetch_vehicle_mission_gives_a_mission_for_run_mission_vehicle():
     assert got.end == "loop" and got.path.closed
     assert got.guidance == m.guidance and got.vessel == m.vessel
     assert got.path.length == pytest.approx(m.path.length, rel=0.005)
+
+
+class NanItemVehicle:
+    """A hostile vehicle on its own 127.0.0.1 UDP socket: it beats like an autopilot and
+    answers a mission download with a legacy MISSION_ITEM whose x/y are NaN (item 1)."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((LOOPBACK, 0))
+        self.sock.settimeout(0.1)
+        self.port = self.sock.getsockname()[1]
+        self.mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.peer: tuple[str, int] | None = None
+        self.asked: list[str] = []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+
+    def _send(self, msg) -> None:
+        if self.peer is not None:
+            self.sock.sendto(msg.pack(self.mav), self.peer)
+
+    def _answer(self, msg) -> None:
+        t = msg.get_type()
+        if t == "MISSION_REQUEST_LIST":
+            self.asked.append(t)
+            self._send(mavlink2.MAVLink_mission_count_message(255, 190, 2, 0))
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self.asked.append(f"{t} {msg.seq}")
+            x, y = (63.4389, 10.399) if msg.seq == 0 else (float("nan"), float("nan"))
+            frame = 0 if msg.seq == 0 else 3
+            item = mavlink2.MAVLink_mission_item_message(
+                255, 190, msg.seq, frame, 16, 0, 1, 0, 0, 0, 0, x, y, 0, 0
+            )
+            self._send(item)
+
+    def _serve(self) -> None:
+        parser = mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        beat = time.monotonic()
+        while not self.stop.is_set():
+            if time.monotonic() >= beat:
+                beat += 0.2
+                self._send(
+                    mavlink2.MAVLink_heartbeat_message(
+                        mavlink2.MAV_TYPE_SURFACE_BOAT,
+                        mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                        0,
+                        0,
+                        0,
+                        3,
+                    )
+                )
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            self.peer = addr
+            for msg in parser.parse_buffer(data) or []:
+                self._answer(msg)
+
+    def __enter__(self) -> NanItemVehicle:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join(timeout=2.0)
+        self.sock.close()
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["mission", "download", "--out", "{tmp}/got.yaml"],
+        ["run", "--mission", "vehicle"],
+    ],
+)
+def test_a_nan_mission_item_ends_the_cli_by_name_without_a_traceback(command, tmp_path):
+    """Issue 11.5: under systemd a traceback here meant five restarts and a failed unit."""
+    with NanItemVehicle() as vehicle:
+        args = [a.replace("{tmp}", str(tmp_path)) for a in command]
+        url = f"udpout:{LOOPBACK}:{vehicle.port}"
+        proc = subprocess.run(
+            [sys.executable, "-m", "usv_companion.cli", *args, "--connect", url],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=ROOT,
+        )
+    assert "MISSION_REQUEST_INT 1" in vehicle.asked  # the hostile item was really sent
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert (
+        "the vehicle sent a bad mission item: MISSION_ITEM seq 1 (MAV_CMD_NAV_WAYPOINT) has "
+        "x (latitude) = nan: not a number where the command needs a position"
+    ) in proc.stderr
+    assert not (tmp_path / "got.yaml").exists()
