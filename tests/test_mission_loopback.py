@@ -109,6 +109,8 @@ def test_upload_and_download_through_qgc_wpl_files_with_the_cli(tmp_path, capsys
     assert "-> MISSION_COUNT count=35" in out
     assert "<- MISSION_ACK MAV_MISSION_ACCEPTED" in out
     assert "uploaded 35 items in" in out
+    assert ": MAV_MISSION_ACCEPTED, verified (read back in " in out
+    assert out.index("<- MISSION_ACK MAV_MISSION_ACCEPTED") < out.index("-> MISSION_REQUEST_LIST")
     assert comparable(read_wpl(got_wpl.read_text())) == comparable(read_wpl(wpl.read_text()))
     m0, m1 = load_mission(src), load_mission(got_yaml)
     assert m1.frame == "global" and m1.end == "stop"
