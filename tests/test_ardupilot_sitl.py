@@ -5,6 +5,9 @@ ARDUPILOT_SITL is not set or ``unshare -n`` is not permitted."""
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -16,6 +19,7 @@ from tests.support.ardupilot import (
     HOME_LAT_DEG,
     HOME_LON_DEG,
     PORT_SERIAL0,
+    REPO_ROOT,
     ArduPilotSitl,
     ardupilot_sitl,
     read_param,
@@ -28,6 +32,8 @@ __all__ = ["ardupilot_sitl"]  # the fixture, imported for pytest
 pytestmark = [pytest.mark.ardupilot, pytest.mark.slow]
 
 MISSION = "missions/paper-case2-line.yaml"
+SHIPPED_FOR_UPLOAD = ["missions/harbour-tour.yaml", "missions/paper-case1-circle.yaml"]
+CLI = [sys.executable, "-m", "usv_companion.cli"]
 # The mission's line, local frame (x north, y east, m) about its origin 63.4389, 10.3990 (= home)
 LINE_FROM = np.array([0.0, 0.0])
 LINE_TO = np.array([400.0, 400.0])
@@ -157,3 +163,58 @@ def test_daemon_follows_the_line_on_ardupilot(ardupilot_sitl: ArduPilotSitl):
             f"when the override lapsed, {t_neutral:.2f} s after exit (RC_OVERRIDE_TIME 3 s)"
         )
     assert t_neutral < 1.0, f"neutral only {t_neutral:.2f} s after the daemon exited"
+
+
+@pytest.mark.parametrize("ardupilot_sitl", ["motorboat"], indirect=True)
+@pytest.mark.parametrize("mission", SHIPPED_FOR_UPLOAD)
+def test_mission_upload_is_verified_and_downloads_intact_on_ardupilot(
+    ardupilot_sitl: ArduPilotSitl, mission: str, tmp_path
+) -> None:
+    """`mission upload` reads the mission back and compares it item by item (the verification
+    has to agree with how ArduPilot stores items, AP_Mission::mission_cmd_to_mavlink_int), and
+    `mission download` gets the same path back."""
+    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
+    url = f"tcp:127.0.0.1:{PORT_SERIAL0}"
+    up = ardupilot_sitl.popen(
+        [*CLI, "mission", "upload", mission, "--connect", url],
+        cwd=str(REPO_ROOT),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    out, err = up.communicate(timeout=60)
+    print(out, err)
+    assert up.returncode == 0, err
+    assert "verified" in out + err
+    got = tmp_path / "back.yaml"
+    down = ardupilot_sitl.popen(
+        [*CLI, "mission", "download", "--out", str(got), "--connect", url],
+        cwd=str(REPO_ROOT),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    out, err = down.communicate(timeout=60)
+    assert down.returncode == 0, err
+    from usv_companion.mission.geodesy import LocalFrame
+    from usv_companion.mission.loader import load_mission
+
+    sent, back = load_mission(REPO_ROOT / mission), load_mission(got)
+    assert back.path.length == pytest.approx(sent.path.length, rel=1e-3)
+    # each mission in its own local frame (the download's is the vehicle's home): compare on
+    # the ground, as geodetic points, in the sent mission's frame: every point of the path that
+    # came back lies on the path that was sent (arc lengths may differ by 1e-3, as above).
+    # Rebuilding a smooth corner from its MAVLink items moves it by up to ~0.3 m (the same
+    # items verify, so this is the YAML -> items -> mission conversion, not the vehicle).
+    f_sent, f_back = LocalFrame(*sent.origin), LocalFrame(*back.origin)
+    worst = 0.0
+    for s in np.linspace(0.0, back.path.length, 400):
+        b = back.path.eval(float(s))
+        lat, lon = f_back.to_global(b.x, b.y)
+        bx, by = f_sent.to_local(lat, lon)
+        a = sent.path.eval(sent.path.project(float(bx), float(by)))
+        worst = max(worst, math.hypot(a.x - bx, a.y - by))
+    print(f"{mission}: farthest point of the downloaded path from the sent one {worst:.3f} m")
+    assert worst < 0.5
