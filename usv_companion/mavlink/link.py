@@ -38,9 +38,11 @@ import errno
 import logging
 import os
 import re
+import select
 import termios
+import time
 import tty
-from collections import Counter, OrderedDict
+from collections import Counter, OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -59,7 +61,8 @@ OnMessage = Callable[[MAVMessage, float], None]
 
 MAX_UDP_PEERS = 16  # parsers kept for distinct UDP senders
 DEFAULT_BAUD = 115200  # when a serial device is given without a rate
-TX_BUFFER_MAX = 16384  # bytes queued on a stream before new messages are dropped
+TX_BUFFER_MAX = 16384  # bytes queued on a stream; beyond it the oldest queued messages go
+SHUTDOWN_DRAIN_S = 0.5  # longest close() waits for a serial port to take the queued bytes (s)
 RECONNECT_S = 1.0  # delay between attempts to reopen a TCP or serial link (s)
 
 KINDS = ("udpin", "udpout", "tcp", "tcpin", "serial")
@@ -190,7 +193,12 @@ class Link:
         self._tcp: asyncio.Transport | None = None
         self._tcp_server: asyncio.Server | None = None
         self._serial_fd: int | None = None
-        self._tx_buffer = bytearray()
+        # Serial TX queue: whole packed frames, oldest first. The head may be partly written
+        # (``_tx_head_sent`` bytes of it are already out); the rest are untouched frames, so
+        # dropping from them never cuts a frame in two on the wire.
+        self._tx_frames: deque[bytes] = deque()
+        self._tx_head_sent = 0
+        self._tx_queued = 0  # bytes in _tx_frames not yet written
         self._lost = asyncio.Event()
         self._closed = False
 
@@ -275,7 +283,7 @@ class Link:
             raise LinkError(f"cannot configure {ep}: {exc}") from None
         self._serial_fd = fd
         self._stream_parser = self._make_parser()
-        self._tx_buffer.clear()
+        self._tx_clear()
         self._lost.clear()
         asyncio.get_running_loop().add_reader(fd, self._on_serial_readable)
 
@@ -312,8 +320,16 @@ class Link:
                     self.stats["reopen failed"] += 1
                     log.debug("cannot reopen %s: %s", self.endpoint, exc)
 
-    def close(self) -> None:
-        """Close the transport (idempotent)."""
+    def close(self, drain_s: float = SHUTDOWN_DRAIN_S) -> None:
+        """Close the transport (idempotent).
+
+        A serial port first gets up to ``drain_s`` seconds to take the bytes still queued (the
+        daemon's last neutral set-point is usually among them): a blocking wait on the
+        descriptor, bounded, done once at shutdown. TCP and UDP transports flush on their own
+        (asyncio's ``close`` lets a stream's buffer go out; datagrams are never queued here).
+        """
+        if self._serial_fd is not None and self._tx_queued:
+            self.drain_serial(drain_s)
         self._closed = True
         self._lost.set()
         if self._udp is not None:
@@ -493,14 +509,32 @@ class Link:
         self.last_send_time = self.clock.now()
         self.stats["tx bytes"] += len(buf)
 
+    def _tx_clear(self) -> None:
+        self._tx_frames.clear()
+        self._tx_head_sent = 0
+        self._tx_queued = 0
+
+    def _tx_enqueue(self, buf: bytes) -> None:
+        """Queue a whole frame; when the queue is full, drop the OLDEST untouched frames.
+
+        The newest message is the one that matters (the latest set-point, the final neutral),
+        so a full buffer sheds stale ones, counted as ``tx dropped oldest``. A partly written
+        head frame is never dropped: its tail must follow its start on the wire.
+        """
+        self._tx_frames.append(bytes(buf))
+        self._tx_queued += len(buf)
+        keep_head = 1 if self._tx_head_sent else 0
+        while self._tx_queued > TX_BUFFER_MAX and len(self._tx_frames) > keep_head + 1:
+            old = self._tx_frames[keep_head]
+            del self._tx_frames[keep_head]
+            self._tx_queued -= len(old)
+            self.stats["tx dropped oldest"] += 1
+
     def _write_serial(self, buf: bytes) -> None:
         fd = self._serial_fd
         assert fd is not None
-        if self._tx_buffer:
-            if len(self._tx_buffer) + len(buf) > TX_BUFFER_MAX:
-                self.stats["tx dropped"] += 1
-                return
-            self._tx_buffer.extend(buf)
+        if self._tx_frames:
+            self._tx_enqueue(buf)
             self.last_send_ok = True
             return
         try:
@@ -514,25 +548,73 @@ class Link:
                 self.stats["tx errors"] += 1
                 return
         if n < len(buf):
-            self._tx_buffer.extend(buf[n:])
+            self._tx_enqueue(buf)
+            self._tx_head_sent = n
+            self._tx_queued -= n
             asyncio.get_running_loop().add_writer(fd, self._on_serial_writable)
         self.last_send_ok = True
+
+    def _flush_serial_once(self, fd: int) -> bool:
+        """Write what the port takes now. False on a write error (the queue is dropped)."""
+        while self._tx_frames:
+            head = self._tx_frames[0]
+            try:
+                n = os.write(fd, head[self._tx_head_sent :])
+            except BlockingIOError:
+                return True
+            except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EINTR):
+                    return True
+                self.stats["tx errors"] += 1
+                self._tx_clear()
+                return False
+            self._tx_head_sent += n
+            self._tx_queued -= n
+            if self._tx_head_sent < len(head):
+                return True
+            self._tx_frames.popleft()
+            self._tx_head_sent = 0
+        return True
 
     def _on_serial_writable(self) -> None:
         fd = self._serial_fd
         if fd is None:
             return
-        try:
-            n = os.write(fd, self._tx_buffer)
-        except BlockingIOError:
-            return
-        except OSError:
-            self.stats["tx errors"] += 1
-            self._tx_buffer.clear()
-            n = 0
-        del self._tx_buffer[:n]
-        if not self._tx_buffer:
+        self._flush_serial_once(fd)
+        if not self._tx_frames:
             asyncio.get_running_loop().remove_writer(fd)
+
+    @property
+    def tx_queued_bytes(self) -> int:
+        """Bytes queued for a serial port and not yet taken by it."""
+        return self._tx_queued
+
+    def drain_serial(self, timeout_s: float) -> bool:
+        """Block until the serial TX queue is written out, for at most ``timeout_s`` seconds.
+
+        For shutdown only (it blocks the event loop): ``select`` on the descriptor, bounded by
+        the remaining time. True when everything was handed to the operating system; what is
+        left after the timeout is counted as ``tx lost at close``. (The kernel then sends its
+        own buffer before the close completes, bounded by the tty's closing_wait.)
+        """
+        fd = self._serial_fd
+        if fd is None:
+            return not self._tx_frames
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        while self._tx_frames:
+            if not self._flush_serial_once(fd) or not self._tx_frames:
+                break
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                break
+            try:
+                select.select([], [fd], [], remaining)
+            except (OSError, ValueError):
+                break
+        if self._tx_frames:
+            self.stats["tx lost at close"] += len(self._tx_frames)
+            return False
+        return True
 
     def send(self, msg: MAVMessage) -> bool:
         """Pack ``msg`` with our identity (sequence, signing) and write it without blocking.
