@@ -8,7 +8,9 @@ on :class:`usv_companion.clock.FakeClock` runs the retries without sleeping.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import Callable
+from typing import TypeVar
 
 from ..clock import Clock, wait_for
 from ..mavlink.link import MAVMessage, mavlink2
@@ -16,9 +18,33 @@ from ..mavlink.link import MAVMessage, mavlink2
 REQUEST_TIMEOUT_S = 0.5  # one COMMAND_LONG / PARAM_REQUEST_READ attempt (s)
 REQUEST_RETRIES = 4
 
+_K = TypeVar("_K")
+_T = TypeVar("_T")
+
+
+def _forget(table: dict[_K, list[asyncio.Future[_T]]], key: _K, fut: asyncio.Future[_T]) -> None:
+    """Take a future that is no longer awaited out of its pending table (drop empty keys).
+
+    Without this, every attempt that times out (e.g. a COMMAND_LONG the vehicle never answers
+    while the daemon waits for home) leaves its future behind until an answer of that kind
+    arrives, which may be never.
+    """
+    waiting = table.get(key)
+    if waiting is None:
+        return
+    with contextlib.suppress(ValueError):
+        waiting.remove(fut)
+    if not waiting:
+        del table[key]
+
 
 class Requests:
     """COMMAND_LONG with COMMAND_ACK, and PARAM_REQUEST_READ with PARAM_VALUE, with retries."""
+
+    @property
+    def pending(self) -> int:
+        """Futures still waiting for an answer (0 when no request is in flight)."""
+        return sum(map(len, self._acks.values())) + sum(map(len, self._params.values()))
 
     def __init__(self, send: Callable[[MAVMessage], None], clock: Clock) -> None:
         self._send = send
@@ -61,6 +87,8 @@ class Requests:
                 return await wait_for(self._clock, fut, timeout)
             except TimeoutError:
                 continue
+            finally:
+                _forget(self._acks, command, fut)
         return None
 
     async def param(
@@ -84,4 +112,6 @@ class Requests:
                 return await wait_for(self._clock, fut, timeout)
             except TimeoutError:
                 continue
+            finally:
+                _forget(self._params, name, fut)
         return None
