@@ -22,12 +22,14 @@ MAVLink signing spec (mavlink.io, "Message signing") asks:
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import binascii
 import contextlib
 import logging
 import os
 import re
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -43,6 +45,7 @@ EPOCH_2015_UNIX_S = 1420070400  # 2015-01-01 00:00:00 UTC, the signing timestamp
 TIMESTAMP_UNITS_PER_S = 100_000  # the signing timestamp counts 10 us units
 RESTART_MARGIN_S = 60.0  # start this far past the stored timestamp (s), as ArduPilot does
 SAVE_INTERVAL_S = 30.0  # how often refresh() writes the timestamp file (s)
+FINAL_SAVE_TIMEOUT_S = 1.0  # longest refresh(force_save=True) waits for the file write (s)
 MAX_TIMESTAMP = (1 << 48) - 1  # the signature block's timestamp field is 48 bits
 
 # MAVLink message ids accepted without a valid signature (ArduPilot's accept list).
@@ -170,6 +173,14 @@ class TimestampStore:
         return True
 
 
+def _in_event_loop() -> bool:
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return False
+    return True
+
+
 def initial_timestamp(stored: int | None, unix_s: float) -> int:
     """Where the signing timestamp starts: the wall clock, or a minute past the stored value.
 
@@ -253,6 +264,24 @@ class Signer:
         # signing_streams between channels "to prevent inter-channel replay attacks".
         self.streams: dict[tuple[int, int, int], int] = {}
         self._last_save_wall: float | None = None
+        # File writes (write + fsync, which can take long on an SD card) run in a thread; one
+        # at a time, under this lock, so two never share the temporary file.
+        self._save_lock = threading.Lock()
+        self._saver: threading.Thread | None = None
+        self.saves_skipped = 0  # periodic saves not started: the previous one still running
+
+    def _save(self, timestamp: int) -> None:
+        with self._save_lock:
+            self.store.save(timestamp)
+
+    def _start_save(self, timestamp: int) -> threading.Thread:
+        # a daemon thread, not the loop's executor: a write stuck in fsync must not hold up
+        # the interpreter's exit (executor threads are joined at exit, without a bound)
+        thread = threading.Thread(
+            target=self._save, args=(timestamp,), name="signing-timestamp-save", daemon=True
+        )
+        thread.start()
+        return thread
 
     def allow_unsigned(self, mav: Any, msg_id: int) -> bool:
         """pymavlink's ``allow_unsigned_callback``: RADIO_STATUS and RADIO only; counts the rest."""
@@ -278,6 +307,10 @@ class Signer:
         per signed frame and raises it to timestamps it accepts), and the wall clock. Call it
         about once a second (from the heartbeat) and once more at shutdown with
         ``force_save=True``. Returns the timestamp.
+
+        Inside a running event loop the periodic save (a write and an fsync) happens in a
+        thread, so the loop never waits on the disk; outside one it is done in place. The
+        forced save is synchronous but bounded: it waits at most ``FINAL_SAVE_TIMEOUT_S``.
         """
         mav_list = [m for m in mavs if m is not None]
         wall = self.wall_clock()
@@ -291,9 +324,24 @@ class Signer:
             if m.signing.secret_key is not None:
                 m.signing.timestamp = max(int(m.signing.timestamp), ts)
         due = self._last_save_wall is None or abs(wall - self._last_save_wall) >= SAVE_INTERVAL_S
-        if force_save or due:
-            # The stored value only has to bound what we used; it is read back plus a minute.
-            self.store.save(ts)
+        # The stored value only has to bound what we used; it is read back plus a minute.
+        if force_save:
+            thread = self._start_save(ts)
+            thread.join(FINAL_SAVE_TIMEOUT_S)
+            if thread.is_alive():
+                log.warning(
+                    "saving the signing timestamp took over %g s; not waiting for it",
+                    FINAL_SAVE_TIMEOUT_S,
+                )
+            self._last_save_wall = wall
+        elif due:
+            if not _in_event_loop():
+                self._save(ts)
+            elif self._saver is not None and self._saver.is_alive():
+                self.saves_skipped += 1  # the last write is still going: try again next call
+                return ts
+            else:
+                self._saver = self._start_save(ts)
             self._last_save_wall = wall
         return ts
 
