@@ -138,6 +138,48 @@ class Path(ABC):
             s = s_new
         return s
 
+    def project_near(self, x: float, y: float, s_hint: float, window_m: float) -> float:
+        """Arc length of the point nearest to (x, y) within ``[s_hint - w, s_hint + w]``.
+
+        A local :meth:`project`: samples every 0.5 m (at least 64) over the window only, then
+        the same Newton refinement on (p(s) - q) . T(s) = 0, kept inside the window. Cost grows
+        with the window, not with the path, and a nearby leg wins over a closer point
+        elsewhere (another line of a survey). An open path clips the window to [0, length];
+        a closed one searches across s = 0 and returns s on the same lap as ``s_hint``.
+        """
+        w = max(0.0, float(window_m))
+        L = self.length
+        if self.closed and 2.0 * w >= L:
+            return self.project(x, y)
+        lo, hi = s_hint - w, s_hint + w
+        if not self.closed:
+            lo, hi = min(max(lo, 0.0), L), min(max(hi, 0.0), L)
+        n = int(min(max((hi - lo) / 0.5, 64), 200_000)) + 1
+        s_grid = np.linspace(lo, hi, n)
+        g = self.eval(s_grid)
+        d2 = (g.x - x) ** 2 + (g.y - y) ** 2
+        i = int(np.argmin(d2))
+        step = (hi - lo) / (n - 1)
+        return self._refine_projection(
+            x, y, float(s_grid[i]), max(s_grid[i] - step, lo), min(s_grid[i] + step, hi)
+        )
+
+    def _refine_projection(self, x: float, y: float, s: float, lo: float, hi: float) -> float:
+        """Newton on f(s) = -(q - p(s)) . T(s), f' = 1 - K (q - p) . N, clamped to [lo, hi]."""
+        for _ in range(20):
+            p = self.eval(s)
+            dx, dy = x - p.x, y - p.y
+            c, sn = math.cos(p.phi), math.sin(p.phi)
+            f = -(dx * c + dy * sn)
+            fp = 1.0 - p.K * (-dx * sn + dy * c)
+            if fp <= 1e-9:
+                break
+            s_new = min(max(s - f / fp, lo), hi)
+            if abs(s_new - s) < 1e-12:
+                return s_new
+            s = s_new
+        return s
+
 
 class Line(Path):
     """Straight segment from p0 to p1 (m)."""
