@@ -52,6 +52,7 @@ from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
 from ..mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
 from ..mavlink.telemetry import Telemetry, VehicleState
 from ..mission.model import Mission
+from ..paths import Path
 from ..predict import InputHistory, predict
 from ..vessel import VesselModel
 from .engagement import Conditions, State, next_state
@@ -66,6 +67,11 @@ COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 HEARTBEAT_PERIOD_S = 1.0
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
+# Re-engaging searches the path within this much of the last s: the distance the boat can have
+# gone since the takeover at this speed (twice the fastest mission speed in missions/, the
+# paper's 5 m/s), but never less than the floor (the cross-track error at the takeover, GNSS).
+REENGAGE_MAX_SPEED_M_S = 10.0
+REENGAGE_WINDOW_MIN_M = 50.0
 
 
 # --------------------------------------------------------------------------- hooks
@@ -180,6 +186,7 @@ class Daemon:
         self._last_status_t = -math.inf
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
+        self._t_released: float | None = None  # when the operator last took over (clock, s)
         if mission is not None:
             self.bind_mission(mission)
 
@@ -513,6 +520,7 @@ class Daemon:
         if old in (State.ENGAGED, State.FAILSAFE, State.DONE) and new is State.READY:
             self.taken_over = True
             self._release_pending = True  # hand the sticks back at once
+            self._t_released = now
         if new is State.WAITING_LINK:
             self.session.on_link_lost()
         if new is State.DONE and self.mission is not None and self.mission.end == "hold":
@@ -526,7 +534,7 @@ class Daemon:
         st = self.telemetry.state
         if self.engaged_once and st is not None:
             # re-engaging after a takeover: pick the path up where the boat is now
-            ctl.s = mission.path.project(st.state.x, st.state.y)
+            ctl.s = self._reengage_s(mission.path, ctl.s, st.state.x, st.state.y, now)
         self.engaged_once = True
         if self.observer is not None and st is not None:
             # the velocity prediction restarts from the measurement; a current learnt before a
@@ -539,6 +547,40 @@ class Daemon:
         if self.t_engaged is None:
             self.t_engaged = now
         log.info("following %s from s = %s m", mission.name, ctl.s)
+
+    def _reengage_s(
+        self, path: Path, s_last: float | None, x: float, y: float, now: float
+    ) -> float:
+        """Where to pick the path up again: near the last s, on the whole path only if need be.
+
+        The window is how far the boat can have gone since the takeover (time x
+        REENGAGE_MAX_SPEED_M_S, at least REENGAGE_WINDOW_MIN_M), so the search costs what the
+        window holds, not the whole path (a 115 km survey: ~0.1 ms instead of ~110 ms), and
+        it cannot jump to another line of a survey. When even the best point in the window is
+        farther than the window (the boat went somewhere unexpected), the whole path is
+        searched, and the log says so.
+        """
+        if s_last is None or not math.isfinite(s_last):
+            return path.project(x, y)
+        dt = now - self._t_released if self._t_released is not None else math.inf
+        window = max(REENGAGE_WINDOW_MIN_M, REENGAGE_MAX_SPEED_M_S * max(0.0, dt))
+        if not math.isfinite(window) or 2.0 * window >= path.length:
+            return path.project(x, y)
+        s = path.project_near(x, y, s_last, window)
+        px, py = path.point(s)
+        off = math.hypot(px - x, py - y)
+        if off <= window:
+            return s
+        s_global = path.project(x, y)
+        log.warning(
+            "re-engage: nearest point within %.0f m of s = %.1f m is %.0f m away; "
+            "using the whole-path projection, s = %.1f m",
+            window,
+            s_last,
+            off,
+            s_global,
+        )
+        return s_global
 
     def _send_setpoint(self, sp: Setpoint, tick: Tick) -> None:
         self._send_from_tick(sp.msg, tick.start)
