@@ -165,3 +165,52 @@ def test_close_drain_is_bounded_when_the_port_takes_nothing() -> None:
     assert 0.15 <= elapsed < 2.0
     assert link.stats["tx lost at close"] > 0
     assert not link.connected
+
+
+def test_daemon_shutdown_neutral_reaches_a_full_serial_port() -> None:
+    """The daemon's _shutdown sends its neutral set-point into a full queue, then closes the
+    link: the neutral must be the last thing on the wire, not lost with the queue."""
+    from tests.support.companion import CASE2
+    from usv_companion.clock import FakeClock
+    from usv_companion.config import merge_settings
+    from usv_companion.daemon import Daemon
+    from usv_companion.daemon.engagement import State
+    from usv_companion.mavlink.setpoints import SetpointEncoder, is_neutral
+    from usv_companion.mission.loader import load_mission
+    from usv_companion.vessel_io import load_vessel
+
+    got = bytearray()
+    seen_neutral = threading.Event()
+
+    def reader(master: int) -> None:
+        parser = mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and not seen_neutral.is_set():
+            ready, _, _ = select.select([master], [], [], 0.1)
+            if ready:
+                chunk = read_available(master)
+                got.extend(chunk)
+                for msg in parser.parse_buffer(chunk) or []:
+                    if msg.get_srcComponent() == 191 and is_neutral(msg):
+                        seen_neutral.set()
+
+    async def scenario(name: str, master: int) -> Link:
+        vessel = load_vessel("cybership2-paper")
+        cfg = merge_settings({}, {"connect": f"{name}:115200", "mission": str(CASE2)})
+        daemon = Daemon(cfg, load_mission(CASE2), vessel, clock=FakeClock())
+        link, _ = await open_filled_link(name)
+        daemon.link = link
+        daemon.encoder = SetpointEncoder(cfg.output, vessel, 1, 1)
+        daemon.state = State.ENGAGED
+        thread = threading.Thread(target=reader, args=(master,), daemon=True)
+        thread.start()
+        daemon._shutdown()
+        assert seen_neutral.wait(10.0), "the shutdown neutral never reached the serial port"
+        thread.join(10.0)
+        return link
+
+    with pty_device() as (master, name):
+        link = asyncio.run(scenario(name, master))
+    assert link.stats["tx lost at close"] == 0
+    assert not link.connected
