@@ -57,6 +57,9 @@ WAVE_DRIFT_CD = 0.1  # mean drift coefficient (-)
 N_WAVE_COMPONENTS = 5  # sinusoids in the first-order wave force
 WAVE_FORCE_SCALE = 0.02  # first-order force per (rho g Hs L B), a small-craft magnitude (-)
 
+SEVERITY_CRITICAL = 2  # MAV_SEVERITY_CRITICAL
+BLOWUP_TEXT = "SIM: hull blow-up, reset to rest"  # STATUSTEXT, at most 50 characters
+
 SALT_WIND = 101
 SALT_WAVES = 202
 SALT_NOISE = 303
@@ -321,7 +324,13 @@ class World:
     Each :meth:`step` holds the motor outputs for ``duration`` (zero-order hold), passes them
     through the actuator dynamics once, converts them to tau with the same allocation as the
     daemon (:mod:`usv_companion.allocation`), saturates to the profile's limits and integrates
-    the hull with RK4 at the plant step.
+    the hull with RK4 at the plant step (sub-stepped where that step would be unstable,
+    :meth:`usv_companion.dynamics.Plant.step`).
+
+    **Numerical blow-up.** Should the hull state still become non-finite (or the equations
+    raise on it), the hull is put back at rest at its last finite pose (x, y, psi), simulated
+    time still advances by ``duration``, ``blowups`` counts it and ``events`` gets a
+    (severity, text) for the server to send as STATUSTEXT: the SITL never exits on it.
     """
 
     vessel: VesselModel
@@ -330,6 +339,8 @@ class World:
     actuator: ActuatorSpec = field(default_factory=ActuatorSpec)
     noise: SensorNoise | None = None
     tau: tuple[float, float] = (0.0, 0.0)
+    blowups: int = 0  # numerical blow-ups of the hull state (reset to rest each time)
+    events: list[tuple[int, str]] = field(default_factory=list)  # (MAV_SEVERITY, text)
     _act1: Actuator = field(init=False)
     _act3: Actuator = field(init=False)
 
@@ -355,7 +366,20 @@ class World:
             tau_r = self.vessel.full_scale_tau_r * s1
         tau_u, tau_r = saturate_tau(self.vessel, tau_u, tau_r)
         self.tau = (tau_u, tau_r)
-        self.state = self.plant.step(self.state, tau_u, tau_r, duration)
+        before, t0 = self.state, self.plant.t
+        try:
+            after = self.plant.step(before, tau_u, tau_r, duration)
+            finite = all(math.isfinite(c) for c in after)
+        except (ArithmeticError, ValueError):  # math.cos(inf) etc. inside the equations
+            finite = False
+        if finite:
+            self.state = after
+            return
+        x, y, psi = before[:3]
+        self.state = (x, y, psi, 0.0, 0.0, 0.0)
+        self.plant.t = t0 + duration
+        self.blowups += 1
+        self.events.append((SEVERITY_CRITICAL, BLOWUP_TEXT))
 
     def measure(self) -> Measurement:
         """Sensor readings now (one noise draw)."""

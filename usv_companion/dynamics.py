@@ -41,6 +41,15 @@ def _sin(a: Any) -> Any:
     return np.sin(a) if isinstance(a, np.ndarray) else math.sin(a)
 
 
+def _amax(a: Any) -> float:
+    """|a|, or its largest element for a batch (NaN if any is NaN)."""
+    return float(np.max(np.abs(a))) if isinstance(a, np.ndarray) else abs(float(a))
+
+
+RK4_STABLE_LH = 2.78 / 2.0  # |lambda| h allowed per RK4 step: the real-axis limit, margin 2 (-)
+MAX_SUBSTEPS = 1000  # most RK4 sub-steps one internal step is split into (-)
+
+
 def axpy(a: float, x: Sequence[Any], y: Sequence[Any]) -> tuple[Any, ...]:
     """x + a y, component-wise over state tuples."""
     return tuple(xi + a * yi for xi, yi in zip(x, y, strict=True))
@@ -106,10 +115,54 @@ class Plant:
             ((m11 - m22) * u * v - d33 * r + tau_r + N) / m33,
         )
 
+    def rate_bound(self, state: State) -> float:
+        """Upper bound on |lambda| of the hull's Jacobian at ``state`` (1/s); batch: the largest.
+
+        The kinematics (1) do not feed back into (2), so the eigenvalues are those of the
+        velocity block of (2), d(u_dot, v_dot, r_dot)/d(u, v, r), bounded by its largest
+        absolute row sum (the infinity norm)::
+
+            L = max( d11/m11 + m22 (|r| + |v|)/m11,                             (S1)
+                     d22/m22 + m11 (|r| + |u|)/m22,
+                     d33/m33 + |m11 - m22| (|u| + |v|)/m33 )
+
+        NaN when the state is not finite.
+        """
+        _x, _y, _psi, u, v, r = state
+        m11, m22, m33, d11, d22, d33 = self._hull
+        au, av, ar = _amax(u), _amax(v), _amax(r)
+        return max(
+            d11 / m11 + m22 * (ar + av) / m11,
+            d22 / m22 + m11 * (ar + au) / m22,
+            d33 / m33 + abs(m11 - m22) * (au + av) / m33,
+        )
+
     def step(self, state: State, tau_u: Any, tau_r: Any, duration: float) -> State:
         """Integrate ``duration`` seconds holding tau, in whole internal steps (ZOH input).
 
-        ``duration`` is split into ceil(duration / dt) equal RK4 steps.
+        ``duration`` is split into n = ceil(duration / dt) equal RK4 steps of h = duration / n.
+        Before each of them the rate bound L of (S1) (:meth:`rate_bound`) is taken at the
+        current state; when L h exceeds ``RK4_STABLE_LH`` = 2.78 / 2 (RK4's real-axis
+        stability limit |lambda| h < 2.78 with a margin of 2, which also keeps inside the
+        region off the axis, whose smallest radius in the left half-plane is 2.6) that step
+        is split into k = ceil(L h / RK4_STABLE_LH) equal sub-steps (at most
+        ``MAX_SUBSTEPS``). Otherwise the step is taken as is, so wherever the plain step is
+        stable the result is bit-identical to fixed-step RK4.
+
+        The stiff modes are the damping poles d_ii/m_ii and the Coriolis couplings (the
+        yaw rate's effect through m22 v r / m11 and m11 u r / m22, and the Munk moment
+        (m11 - m22) u v / m33) at the speeds full-scale thrust produces:
+
+        * cybership2-paper: d_ii/m_ii = 1.05, 0.50, 0.18 1/s. Full throttle and full steering
+          (1500 N, 400 N m) end in a spin at r = tau_r / d33 = 800 rad/s with u ~ 0: the u-v
+          coupling has eigenvalues -0.77 +- 800 i, so |lambda| h = 8 at 0.01 s (unstable: the
+          run of issue 11 item 6 blew up at 3.1 s). L = 1049 1/s there: h <= 1.3 ms, i.e.
+          8 sub-steps per 0.01 s step. Full surge alone (u = 1500/27 = 55.6 m/s) gives
+          L = 159 1/s: 2 sub-steps. At the paper's speeds (u ~ 1 m/s, |r| < 6 rad/s) L < 11
+          1/s and L h < 0.11: never split.
+        * otter: d_ii/m_ii = 0.91, 0.62, 1.0 1/s; full thrust and steering (239.4 N,
+          73.6 N m) settle at (u, v, r) = (0.33, -0.61, 2.15): |lambda| = 2.5, L = 6.2 1/s,
+          L h = 0.06 at 0.01 s: never split.
         """
         n = max(1, math.ceil(duration / self.dt - 1e-9))
         h = duration / n
@@ -118,6 +171,16 @@ class Plant:
             return self.derivatives(t, st, tau_u, tau_r)  # type: ignore[arg-type]
 
         for _ in range(n):
+            lh = self.rate_bound(state) * h
+            if lh > RK4_STABLE_LH and math.isfinite(lh):
+                k = min(MAX_SUBSTEPS, math.ceil(lh / RK4_STABLE_LH))
+                hk = h / k
+                t_end = self.t + h
+                for _ in range(k):
+                    state = rk4_step(f, self.t, state, hk)  # type: ignore[assignment]
+                    self.t += hk
+                self.t = t_end
+                continue
             state = rk4_step(f, self.t, state, h)  # type: ignore[assignment]
             self.t += h
         return state

@@ -15,6 +15,9 @@ others go to the room that answers their type (:mod:`~sitl.server.commands`,
 :mod:`~sitl.server.streams`, :mod:`~sitl.server.params`), else to the mission protocol
 (:mod:`~sitl.server.missions`); anything else (the GCS's HEARTBEAT, TIMESYNC, ...) needs no answer.
 
+**A numerical blow-up** of the hull state never ends the run either: the world resets the hull
+to rest (:class:`~sitl.environment.World`), counts it, and the tick sends its STATUSTEXT.
+
 **Bad input** never crashes the loop: undecodable bytes, messages for another system or
 component, messages from a non-GCS sysid where one is required, and out-of-range or non-finite
 values are counted by reason (``counters``), answered where the protocol has an answer, and
@@ -124,7 +127,8 @@ class Server:
         ]
         details = {**self.counters, **self.mission.rejected}
         detail = "; ".join(f"{k}: {v}" for k, v in sorted(details.items()))
-        return " ".join(parts) + (f" ({detail})" if detail else "")
+        blowups = f"; hull blow-ups: {self.world.blowups}" if self.world.blowups else ""
+        return " ".join(parts) + (f" ({detail})" if detail else "") + blowups
 
     def send(self, link: Link, msg: Any) -> None:
         self.transport.send(link, msg, self.t)
@@ -181,6 +185,9 @@ class Server:
         nav = NavInput(m.north, m.east, m.psi, m.r, m.forward_speed)
         out = self.autopilot.update(self.t, self.dt, nav)
         self.world.step(out.servo1, out.servo3, self.autopilot.armed, self.dt)
+        for severity, text in self.world.events:  # a numerical blow-up, the hull reset
+            self.statustext(severity, text)
+        self.world.events.clear()
         self.tick_count += 1
         self.t = self.tick_count * self.dt
         self.meas = self.world.measure()
