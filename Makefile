@@ -13,6 +13,13 @@ MIN_PYTHON := $(shell sed -n 's/^requires-python *= *">= *\([0-9.]*\)".*/\1/p' p
 # interpreter it was built from as sys.base_prefix).
 PY_ID := import sys; print(sys.version.split()[0], sys.base_prefix)
 
+# The real autopilot (ArduPilot Rover SITL) beside the checkout, when it is there: the
+# `ardupilot` tests use it, and skip with the reason where it is absent.
+ARDUPILOT_DIR := $(abspath ../shared/ardupilot)
+ifneq ($(wildcard $(ARDUPILOT_DIR)/ardurover),)
+export ARDUPILOT_SITL ?= $(ARDUPILOT_DIR)
+endif
+
 .PHONY: setup venv-check demo test lint bench clean
 
 # A .venv built by another interpreter (an earlier `make PYTHON=python3.10`, a Python upgrade, a

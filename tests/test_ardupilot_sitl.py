@@ -148,20 +148,10 @@ def test_daemon_follows_the_line_on_ardupilot(ardupilot_sitl: ArduPilotSitl):
         f"SIGTERM: exit {code}; SERVO3 {busy.servo3_raw} -> {neutral.servo3_raw} us "
         f"{t_neutral:.2f} s after the daemon exited"
     )
-    if RC_OVERRIDE_TIME_S - 0.5 <= t_neutral <= RC_OVERRIDE_TIME_S + 0.5:
-        # Measured against ardurover 4.7: the neutral RC_CHANNELS_OVERRIDE the daemon sends
-        # in _shutdown (usv_companion/daemon/service.py) is lost; the throttle stays at its
-        # last value until the override lapses (RC_OVERRIDE_TIME = 3 s, calm-boat.parm). A
-        # pymavlink client that sends the same neutral and closes at once shows the same
-        # (3.08 s); one that waits 0.5 s before closing gets neutral in 0.01 s. The daemon
-        # closes its TCP link right after writing the neutral, while telemetry is still
-        # arriving unread, which most likely resets the connection (RST) and ArduPilot drops
-        # the bytes. The fix is in the daemon (drain / shut down the write side before
-        # closing), outside tests/support.
-        pytest.xfail(
-            f"the daemon's shutdown neutral is lost on TCP: throttle back to neutral only "
-            f"when the override lapsed, {t_neutral:.2f} s after exit (RC_OVERRIDE_TIME 3 s)"
-        )
+    # Before the daemon lingered on TCP after its last neutral (TCP_LINGER_S in
+    # usv_companion/daemon/service.py), that neutral was lost to the RST of closing with
+    # unread telemetry, and the throttle stayed up until the override lapsed
+    # (RC_OVERRIDE_TIME = 3 s, calm-boat.parm): 2.8-2.9 s after exit, measured.
     assert t_neutral < 1.0, f"neutral only {t_neutral:.2f} s after the daemon exited"
 
 

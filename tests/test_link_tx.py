@@ -205,7 +205,7 @@ def test_daemon_shutdown_neutral_reaches_a_full_serial_port() -> None:
         daemon.state = State.ENGAGED
         thread = threading.Thread(target=reader, args=(master,), daemon=True)
         thread.start()
-        daemon._shutdown()
+        await daemon._shutdown()
         assert seen_neutral.wait(10.0), "the shutdown neutral never reached the serial port"
         thread.join(10.0)
         return link

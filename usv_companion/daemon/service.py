@@ -65,6 +65,7 @@ log = logging.getLogger("usv_companion.daemon")
 
 COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 HEARTBEAT_PERIOD_S = 1.0
+TCP_LINGER_S = 0.25  # a TCP link stays open, reading, this long after the final neutral (s)
 FAULT_HOLD_S = 1.0  # a fault keeps the daemon in FAILSAFE this long before it retries (s)
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
@@ -315,11 +316,17 @@ class Daemon:
             self._tg = None
             for sig in installed:
                 loop.remove_signal_handler(sig)
-            self._shutdown()
+            await self._shutdown()
         return self.exit_code
 
-    def _shutdown(self) -> None:
-        """Neutral set-point if we were steering, close the link, flush the log, report."""
+    async def _shutdown(self) -> None:
+        """Neutral set-point if we were steering, close the link, flush the log, report.
+
+        On TCP the link lingers ``TCP_LINGER_S`` after the neutral, still reading, before it
+        closes: closing a socket with unread incoming data sends RST, and the autopilot's stack
+        then drops what its application had not read yet, the neutral among it (measured
+        against ArduPilot SITL: the override then lapsed only after RC_OVERRIDE_TIME, 3 s).
+        """
         if self.hooks.on_stopping is not None:
             self.hooks.on_stopping()
         link, enc = self.link, self.encoder
@@ -338,6 +345,8 @@ class Daemon:
                 link.send(sp.msg)
             self.stats.neutral_setpoints += 1
             log.info("shutdown: neutral set-point sent")
+            if link.endpoint.kind == "tcp":
+                await self.clock.sleep_until(self.clock.now() + TCP_LINGER_S)
         if link is not None:
             link.close()
         if self.csv is not None:
