@@ -41,8 +41,9 @@ def test_a_vehicle_that_never_answers_the_mission_download_stops_the_service() -
     async def scenario(rig: FakeRig) -> None:
         rig.vehicle.answer_missions = False
         await rig.within(60.0, rig.task.done, "the service to stop")
-        assert rig.task.result() == 1
+        assert rig.task.result() == 2  # a named error, as every command exits with one
         assert "ProtocolError" in rig.daemon.stop_reason
+        assert "Traceback" not in rig.log()
         assert rig.vehicle.seen("RC_CHANNELS_OVERRIDE") == []
         assert not rig.vehicle.armed
 

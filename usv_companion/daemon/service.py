@@ -46,7 +46,7 @@ from ..clock import Clock, MonotonicClock, Tick, Ticker
 from ..columns import OBSERVER_COLUMNS
 from ..controller import Controller, LawOutput, VesselState
 from ..current_observer import CurrentObserver
-from ..errors import LinkError
+from ..errors import LinkError, UsvError
 from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
 from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
 from ..mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
@@ -307,11 +307,16 @@ class Daemon:
         except* _Stop:
             pass
         except* Exception as group:
+            # a named error (a bad vehicle reply, a refused mission...) is logged as its
+            # message and exits 2, as every command does; anything else is a bug: traceback, 1
             for exc in group.exceptions:
-                log.error("service failed: %s: %s", type(exc).__name__, exc, exc_info=exc)
+                if isinstance(exc, UsvError):
+                    log.error("service failed: %s", exc)
+                else:
+                    log.error("service failed: %s: %s", type(exc).__name__, exc, exc_info=exc)
             first = group.exceptions[0]
             self.stop_reason = f"failure: {type(first).__name__}: {first}"
-            self.exit_code = 1
+            self.exit_code = 2 if all(isinstance(e, UsvError) for e in group.exceptions) else 1
         finally:
             self._tg = None
             for sig in installed:
