@@ -31,7 +31,6 @@ Pure: no I/O.
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -79,8 +78,10 @@ class InputHistory:
         s = self._samples
         if not s or t0 < s[0].t:
             return None
-        times = [x.t for x in s]
-        i = bisect.bisect_right(times, t0) - 1
+        # the sample in force at t0: t0 is recent (a telemetry age), so search from the newest
+        i = len(s) - 1
+        while s[i].t > t0:
+            i -= 1
         out = []
         start = t0
         while start < t1:
@@ -108,6 +109,18 @@ def predict_kinematic(state: VesselState, dt: float) -> VesselState:
     return VesselState(x1, y1, math.remainder(psi1, 2 * math.pi), u, v, r)
 
 
+_PLANTS: dict[tuple[int, float], Plant] = {}
+
+
+def _plant(vessel: VesselModel, dt: float) -> Plant:
+    """One plant per hull and step, made once (its clock ``t`` is not used here)."""
+    key = (id(vessel), dt)
+    plant = _PLANTS.get(key)
+    if plant is None or plant.vessel is not vessel:
+        plant = _PLANTS[key] = Plant(vessel, dt=dt)
+    return plant
+
+
 def predict_model(
     state: VesselState,
     vessel: VesselModel,
@@ -116,7 +129,7 @@ def predict_model(
 ) -> VesselState:
     """Integrate eq. (1)-(2) through piecewise-constant inputs with the SITL's own plant (RK4,
     each segment in equal steps <= ``max_step``)."""
-    plant = Plant(vessel, dt=max_step)
+    plant = _plant(vessel, max_step)
     st = state.as_tuple()
     for start, end, tau_u, tau_r in segments:
         st = plant.step(st, tau_u, tau_r, end - start)
