@@ -44,8 +44,12 @@ auto_engage: false
 # control.md). manual-rc and manual-control only (in guided-rate the autopilot sets the thrust).
 current_observer: false
 
-# The run log (CSV), under the logs directory the unit creates.
+# The run log (CSV), under the logs directory the unit creates: one file per run,
+# run-<UTC start time>.csv, with run.csv linking to the newest (docs/deploy.md, "The run logs").
 log: /var/log/usv-companion/run.csv
+# Run logs kept: at most this many files (this run's included) and this many MB in total.
+log_keep: 20
+log_max_mb: 1000
 
 # MAVLink 2 signing, shared with the autopilot's. Without this section nothing is signed and
 # unsigned traffic is accepted. With it, everything sent is signed and unsigned or wrongly signed

@@ -15,7 +15,7 @@ def test_the_service_downloads_the_vehicles_mission_over_its_own_link_then_follo
     async def scenario(rig: FakeRig) -> None:
         assert rig.daemon.mission is None
         t_dl, line = await rig.wait_for_line("vehicle mission:", 10.0)
-        assert "vehicle mission: 1 legs" in line
+        assert "vehicle mission: 1 leg, " in line  # "1 legs" was issue 14, item 12
         assert "downloading the vehicle's mission" in rig.log()
         # the protocol ran on the daemon's link, from the daemon's own system id
         requests = rig.vehicle.seen("MISSION_REQUEST_LIST")

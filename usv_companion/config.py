@@ -45,7 +45,9 @@ class RunSettings:
     rate: float = 50.0  # control loop (Hz)
     output: str = "manual-rc"
     sysid: int = 255  # our MAVLink system id
-    log: str | None = None  # CSV run log
+    log: str | None = None  # CSV run log: a directory, a strftime pattern or a name (one per run)
+    log_keep: int = 20  # run logs kept, this run's included (files)
+    log_max_mb: float = 1000.0  # run logs kept in total (MB)
     auto_engage: bool = False
     telemetry_timeout: float = 0.5  # s
     link_timeout: float = 3.0  # no message at all from the vehicle for this long: no link (s)
@@ -104,6 +106,8 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "output": _choice(OUTPUT_MODES),
     "sysid": _number(1, 255, integer=True),
     "log": _text,
+    "log_keep": _number(1, 100_000, integer=True),
+    "log_max_mb": _number(0.001, 1e9),
     "auto_engage": _flag,
     "telemetry_timeout": _number(0.02, 60.0),
     "link_timeout": _number(0.1, 600.0),
@@ -120,7 +124,7 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "no_predict": _flag,  # --no-predict: the same as predict with the opposite value
 }
 SIGNING_KEYS = ("key_file", "timestamp_file", "link_id")
-INTEGER_KEYS = ("sysid", "target_sysid")
+INTEGER_KEYS = ("sysid", "target_sysid", "log_keep")
 FILE_KEYS = (*CHECKS, "signing")
 
 

@@ -20,6 +20,20 @@ from .mission.readers import Reader
 from .vessel import PROFILES, VesselModel, get_profile, vessel_from_mapping
 from .yamlsrc import Map, load_located_file
 
+DEFAULT_VESSEL = "cybership2-paper"  # the profile of a mission that names none
+
+
+def vessel_name_for(explicit: str | None, mission_vessel: str | None) -> tuple[str, str | None]:
+    """The vessel to use (``--vessel``, else the mission's, else ``DEFAULT_VESSEL``), and a
+    warning when it is the default because neither names one (None otherwise)."""
+    if explicit or mission_vessel:
+        return str(explicit or mission_vessel), None
+    return DEFAULT_VESSEL, (
+        f"the mission names no vessel: using {DEFAULT_VESSEL} (the paper's model ship); "
+        "give --vessel NAME|FILE or 'vessel:' in the mission"
+    )
+
+
 _FIELD_IN_MESSAGE = re.compile(r"field '([A-Za-z0-9_]+)'")
 
 

@@ -65,7 +65,7 @@ from ..simulate import (
     SimConfig,
     SimResult,
 )
-from ..vessel_io import load_vessel
+from ..vessel_io import load_vessel, vessel_name_for
 from .outputs import check_output_file, require_matplotlib
 
 DEFAULT_MISSION = "paper-case1-circle"  # a bundled mission: works from any directory
@@ -333,7 +333,10 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(args)
     mission_file = resolve_mission(args.mission)
     mission = load_mission(mission_file)
-    vessel = load_vessel(args.vessel or mission.vessel or "cybership2-paper")
+    vessel_name, warning = vessel_name_for(args.vessel, mission.vessel)
+    if warning is not None:
+        print(f"usv-companion: warning: {warning}", file=sys.stderr)
+    vessel = load_vessel(vessel_name)
     origin = mission.origin or (0.0, 0.0)
     frame = LocalFrame(*origin)
     duration = args.duration

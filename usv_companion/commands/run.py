@@ -2,7 +2,7 @@
 
     usv-companion run --connect URL --mission FILE|vehicle [--vessel NAME|FILE] [--config FILE]
                       [--rate HZ] [--output manual-rc|manual-control|guided-rate]
-                      [--sysid N] [--log FILE.csv] [--auto-engage] [--telemetry-timeout S]
+                      [--sysid N] [--log DIR/|FILE.csv] [--auto-engage] [--telemetry-timeout S]
 
 Settings come from the defaults, then ``--config``, then the command line
 (:mod:`usv_companion.config`). Logging goes to stderr, one event per line, through a queue and
@@ -27,9 +27,9 @@ from ..config import RunSettings, load_config_file, merge_settings
 from ..daemon import Daemon, DaemonHooks, State, format_report
 from ..errors import UsvError
 from ..mavlink.setpoints import OUTPUT_MODES
-from ..mission.loader import load_mission
+from ..mission.formats import load_any_mission
 from ..mission.model import Mission
-from ..vessel_io import load_vessel
+from ..vessel_io import load_vessel, vessel_name_for
 
 LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
 LOG_FORMAT_VERBOSE = "%(relativeCreated)9.1f %(levelname)s %(name)s: %(message)s"
@@ -43,13 +43,28 @@ def register(sub: Any) -> None:
         "set-points to an ArduPilot boat over MAVLink. Settings: defaults < --config < options.",
     )
     p.add_argument("--connect", metavar="URL", help="udpin:/udpout:/tcp:HOST:PORT or DEV,BAUD")
-    p.add_argument("--mission", metavar="FILE|vehicle", help="mission YAML, or 'vehicle'")
+    p.add_argument(
+        "--mission",
+        metavar="FILE|vehicle",
+        help="mission YAML, QGC .plan or WPL file, or 'vehicle' (the autopilot's own)",
+    )
     p.add_argument("--vessel", metavar="NAME|FILE", help="vessel profile (default: mission's)")
     p.add_argument("--config", metavar="FILE", help="YAML file with these settings")
     p.add_argument("--rate", type=float, metavar="HZ", help="control loop rate (default 50)")
     p.add_argument("--output", choices=OUTPUT_MODES, help="set-point type (default manual-rc)")
     p.add_argument("--sysid", type=int, metavar="N", help="our MAVLink sysid (default 255)")
-    p.add_argument("--log", metavar="FILE.csv", help="CSV run log")
+    p.add_argument(
+        "--log",
+        metavar="DIR/|FILE.csv",
+        help="CSV run log, one file per run named by its UTC start time: DIR/run-<time>.csv, "
+        "FILE-<time>.csv (FILE.csv then links to the newest), or a strftime pattern",
+    )
+    p.add_argument(
+        "--log-keep", type=int, metavar="N", help="run logs kept, this run's included (20)"
+    )
+    p.add_argument(
+        "--log-max-mb", type=float, metavar="MB", help="run logs kept in total (1000 MB)"
+    )
     p.add_argument(
         "--auto-engage",
         action="store_const",
@@ -108,6 +123,8 @@ def settings_from_args(args: argparse.Namespace) -> RunSettings:
             "output",
             "sysid",
             "log",
+            "log_keep",
+            "log_max_mb",
             "auto_engage",
             "telemetry_timeout",
             "link_timeout",
@@ -131,7 +148,11 @@ def load_run_mission(settings: RunSettings) -> Mission:
     mission loader like a file.
     """
     if settings.mission != "vehicle":
-        return load_mission(settings.mission)
+        # YAML, .plan or WPL, as the mission commands take (usv_companion.mission.formats)
+        mission, notes = load_any_mission(settings.mission)
+        for n in notes:
+            print(f"usv-companion: note: {n}", file=sys.stderr)
+        return mission
     from ..mission.exchange import fetch_vehicle_mission
 
     print(
@@ -139,7 +160,8 @@ def load_run_mission(settings: RunSettings) -> Mission:
     )
     mission = fetch_vehicle_mission(settings.connect, signing=settings.signing)
     print(
-        f"usv-companion: vehicle mission: {len(mission.legs)} legs, {mission.path.length:.0f} m",
+        f"usv-companion: vehicle mission: {len(mission.legs)} leg"
+        f"{'' if len(mission.legs) == 1 else 's'}, {mission.path.length:.0f} m",
         file=sys.stderr,
     )
     return mission
@@ -228,8 +250,12 @@ def run(args: argparse.Namespace) -> int:
     # --mission vehicle: the daemon downloads it over its own link (usv_companion.daemon.session)
     mission = None if settings.mission == "vehicle" else load_run_mission(settings)
     # a vehicle mission names no vessel (usv_companion.mission.items.items_to_document)
-    vessel_name = settings.vessel or (mission.vessel if mission is not None else None)
-    vessel = load_vessel(vessel_name or "cybership2-paper")
+    vessel_name, warning = vessel_name_for(
+        settings.vessel, mission.vessel if mission is not None else None
+    )
+    if warning is not None:
+        print(f"usv-companion: warning: {warning}", file=sys.stderr)
+    vessel = load_vessel(vessel_name)
     listener = setup_logging(settings.verbose)
     hooks, closers = build_hooks(settings)
     daemon = Daemon(settings, mission, vessel, hooks=hooks)

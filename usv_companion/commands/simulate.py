@@ -12,7 +12,7 @@ from ..flows import current_ned, parse_speed_dir
 from ..guidance import GUIDANCE_LAWS, make_guidance
 from ..mission.loader import load_mission
 from ..simulate import SimConfig, simulate, stderr_progress, write_csv
-from ..vessel_io import load_vessel
+from ..vessel_io import load_vessel, vessel_name_for
 from .outputs import check_output_file, require_matplotlib
 
 
@@ -64,7 +64,10 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         require_matplotlib()
     mission = load_mission(resolve_mission(args.mission))
-    vessel = load_vessel(args.vessel or mission.vessel or "cybership2-paper")
+    vessel_name, warning = vessel_name_for(args.vessel, mission.vessel)
+    if warning is not None:
+        print(f"usv-companion: warning: {warning}", file=sys.stderr)
+    vessel = load_vessel(vessel_name)
     guidance = make_guidance(args.guidance, mission.guidance) if args.guidance else None
     if not (0 < args.duration <= 24 * 3600):
         print("usv-companion: error: --duration must be in (0, 86400] s", file=sys.stderr)
@@ -125,12 +128,12 @@ def run(args: argparse.Namespace) -> int:
             f"{args.control} control at {args.control_dt:g} s, {metrics['duration_s']:.1f} s"
         )
         print(
-            f"  |y_e| < 0.1 m after {_fmt(metrics['y_e_settle_s'])}, "
-            f"< 0.01 m after {_fmt(metrics['y_e_settle_fine_s'])}"
+            f"  |y_e| < 0.1 m {_after(metrics['y_e_settle_s'])}, "
+            f"< 0.01 m {_after(metrics['y_e_settle_fine_s'])}"
         )
         print(
-            f"  |x_e| < 0.1 m after {_fmt(metrics['x_e_settle_s'])}, "
-            f"|u - u_d| < 0.05 m/s after {_fmt(metrics['u_settle_s'])}"
+            f"  |x_e| < 0.1 m {_after(metrics['x_e_settle_s'])}, "
+            f"|u - u_d| < 0.05 m/s {_after(metrics['u_settle_s'])}"
         )
         print(
             f"  final x_e {final['x_e']:+.2e} m, y_e {final['y_e']:+.2e} m, "
@@ -150,5 +153,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _fmt(t: float | None) -> str:
-    return "never" if t is None else f"{t:.2f} s"
+def _after(t: float | None) -> str:
+    """The settle time as "after 1.23 s", or "never" (the error never stayed in its band)."""
+    return "never" if t is None else f"after {t:.2f} s"

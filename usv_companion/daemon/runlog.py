@@ -6,13 +6,22 @@ writer thread. The queue is bounded: when the disk stalls and ``MAX_PENDING`` ro
 new rows are dropped and counted (``dropped``, in the exit report) instead of growing memory
 or blocking the tick. The bound is kept with two counters (rows handed over, rows written; the
 writer thread owns the second), so the tick's cost stays one lock-free ``SimpleQueue.put``.
+
+Each run writes its own file, named by its UTC start time (:func:`run_log_path`), and the
+oldest are deleted beyond ``log_keep`` files or ``log_max_mb`` in total
+(:func:`rotate_run_logs`): a restart never overwrites the log of the run that failed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import glob
+import os
 import queue
+import re
 import threading
+import time
 
 from ..columns import DAEMON_COLUMNS, LOG_COLUMNS
 from ..errors import UsvError
@@ -26,7 +35,8 @@ class RunLog:
 
     Parameters
     ----------
-    path : the CSV file to write (truncated).
+    path : the CSV file to write (truncated); the daemon names one per run with
+        :func:`open_run_log`.
     extra : columns after telemetry_age (the observer's estimate).
     max_pending : rows allowed to wait for the writer before new ones are dropped.
     """
@@ -84,3 +94,117 @@ class RunLog:
 
 
 CsvLog = RunLog  # the name it had in usv_companion.daemon
+
+
+# --------------------------------------------------------------------------- one file per run
+
+RUN_STAMP = "%Y%m%dT%H%M%SZ"  # UTC start time in a run log's name (sorts by time)
+LOG_KEEP = 20  # run logs kept, this run's included (files)
+LOG_MAX_MB = 1000.0  # run logs kept in total, the newest included (MB, 1e6 bytes)
+
+
+def run_log_path(spec: str, start_s: float) -> tuple[str, str | None]:
+    """The file of this run's log, and the name that points at the newest one (or None).
+
+    ``spec`` is the ``--log`` value (or the config's ``log:``):
+
+    * a directory (existing, or ending in ``/``): ``DIR/run-<UTC start>.csv``;
+    * a name with strftime fields (``/var/log/usv/run-%Y%m%d-%H%M%S.csv``): that name, filled
+      with the UTC start time;
+    * a plain name (``run.csv``): ``run-<UTC start>.csv`` beside it, and ``run.csv`` becomes a
+      symbolic link to the newest run's file, so the name given still opens the last run.
+
+    A name already taken (two starts in one second) gets ``-1``, ``-2``, ... before the suffix:
+    no run ever overwrites another's log.
+    """
+    stamp = time.strftime(RUN_STAMP, time.gmtime(start_s))
+    latest: str | None = None
+    if spec.endswith(os.sep) or os.path.isdir(spec):
+        base = os.path.join(spec, f"run-{stamp}.csv")
+    elif "%" in spec:
+        base = time.strftime(spec, time.gmtime(start_s))
+    else:
+        root, ext = os.path.splitext(spec)
+        base = f"{root}-{stamp}{ext or '.csv'}"
+        latest = spec
+    root, ext = os.path.splitext(base)
+    path, n = base, 0
+    while os.path.lexists(path):
+        n += 1
+        path = f"{root}-{n}{ext}"
+    return path, latest
+
+
+def _family(spec: str) -> tuple[str, str]:
+    """(directory, glob) matching every run log that ``spec`` names, of any start time."""
+    if spec.endswith(os.sep) or os.path.isdir(spec):
+        return spec, "run-*.csv"
+    folder, name = os.path.split(spec)
+    if "%" in name:
+        pattern = re.sub(r"%.", "*", name)
+    else:
+        root, ext = os.path.splitext(name)
+        pattern = f"{root}-*{ext or '.csv'}"
+    return folder or ".", pattern
+
+
+def rotate_run_logs(
+    spec: str, current: str, keep: int = LOG_KEEP, max_bytes: float = LOG_MAX_MB * 1e6
+) -> list[str]:
+    """Delete the oldest run logs of ``spec`` beyond ``keep`` files or ``max_bytes`` in total.
+
+    ``keep`` counts ``current`` (this run's, never deleted); the others are kept newest first
+    while both limits hold. Returns the files deleted.
+    """
+    folder, pattern = _family(spec)
+    found = []
+    for p in glob.glob(os.path.join(glob.escape(folder), pattern)):
+        if os.path.islink(p) or not os.path.isfile(p):
+            continue
+        with contextlib.suppress(OSError):
+            st = os.stat(p)
+            found.append((st.st_mtime, p, st.st_size))
+    found.sort(reverse=True)
+    kept, total, deleted = 0, 0, []
+    for _, p, size in found:
+        if os.path.abspath(p) == os.path.abspath(current):
+            continue
+        if kept + 1 < keep and total + size <= max_bytes:
+            kept += 1
+            total += size
+            continue
+        with contextlib.suppress(OSError):
+            os.remove(p)
+            deleted.append(p)
+    return deleted
+
+
+def open_run_log(
+    spec: str,
+    start_s: float,
+    extra: tuple[str, ...] = (),
+    keep: int = LOG_KEEP,
+    max_mb: float = LOG_MAX_MB,
+) -> RunLog:
+    """This run's :class:`RunLog`, named by :func:`run_log_path`, older ones rotated.
+
+    A plain name that is still a regular file (a log an older version wrote there) is first
+    renamed to its own start-time name, so it is kept like any other run's.
+    """
+    path, latest = run_log_path(spec, start_s)
+    if latest is not None and os.path.isfile(latest) and not os.path.islink(latest):
+        with contextlib.suppress(OSError):
+            old, _ = run_log_path(spec, os.path.getmtime(latest))
+            os.rename(latest, old)
+    rl = RunLog(path, extra)
+    if latest is not None:
+        try:
+            if os.path.lexists(latest):
+                os.remove(latest)
+            target = os.path.relpath(path, os.path.dirname(latest) or ".")
+            os.symlink(target, latest)
+        except OSError as exc:
+            rl.close()
+            raise UsvError(f"cannot point {latest} at the run log {path}: {exc.strerror}") from None
+    rotate_run_logs(spec, path, keep, max_mb * 1e6)
+    return rl

@@ -56,10 +56,11 @@ from ..paths import Path
 from ..predict import InputHistory, predict
 from ..vessel import VesselModel
 from .engagement import Conditions, State, next_state
-from .report import RunStats, format_report, report
+from .report import RunStats, report
 from .requests import Requests
-from .runlog import RunLog
+from .runlog import RunLog, open_run_log
 from .session import Session
+from .statustext import StatusTextJoiner
 
 log = logging.getLogger("usv_companion.daemon")
 
@@ -69,6 +70,8 @@ TCP_LINGER_S = 0.25  # a TCP link stays open, reading, this long after the final
 FAULT_HOLD_S = 1.0  # a fault keeps the daemon in FAILSAFE this long before it retries (s)
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
+WAIT_STATUS_PERIOD_S = 5.0  # while not engaged, a log line says what the daemon waits for (s)
+WAIT_STATUS_FIRST_S = 2.0  # the first such line, this long after the start (s)
 # Re-engaging searches the path within this much of the last s: the distance the boat can have
 # gone since the takeover at this speed (twice the fastest mission speed in missions/, the
 # paper's 5 m/s), but never less than the floor (the cross-track error at the takeover, GNSS).
@@ -195,6 +198,9 @@ class Daemon:
         self._release_pending = False
         self._fault: tuple[str, float] | None = None  # (reason, until) of the last fault
         self._t_released: float | None = None  # when the operator last took over (clock, s)
+        self._vehicle_text = StatusTextJoiner()  # the vehicle's STATUSTEXT chunks, joined
+        self._last_wait_t = self.t_start  # the last "waiting for ..." line (clock, s)
+        self._far_warned = False
         if mission is not None:
             self.bind_mission(mission)
 
@@ -264,6 +270,7 @@ class Daemon:
         self._tx = asyncio.Queue()
         self._stop_event = asyncio.Event()
         self.t_start = self.clock.now()
+        self._last_wait_t = self.t_start - WAIT_STATUS_PERIOD_S + WAIT_STATUS_FIRST_S
         self.link = self._link_factory(
             self.endpoint, self.cfg.sysid, COMPONENT_ID, self._on_message, self.clock
         )
@@ -271,7 +278,14 @@ class Daemon:
             self.hooks.configure_link(self.link)
         await self.link.open()
         if self.cfg.log:
-            self.csv = RunLog(self.cfg.log, OBSERVER_COLUMNS if self.observer else ())
+            self.csv = open_run_log(
+                self.cfg.log,
+                time.time(),
+                OBSERVER_COLUMNS if self.observer else (),
+                keep=self.cfg.log_keep,
+                max_mb=self.cfg.log_max_mb,
+            )
+            log.info("run log: %s", self.csv.path)
         log.info(
             "usv-companion run: mission %s, vessel %s, output %s at %g Hz, sysid %d, "
             "telemetry timeout %g s",
@@ -351,9 +365,11 @@ class Daemon:
             link.close()
         if self.csv is not None:
             self.csv.close()
+        for whole in self._vehicle_text.flush():
+            self._say_vehicle_text(whole.text, whole.complete)
+        # The exit report is the command's output, on stdout (``run`` prints it, once): not
+        # also logged here, as under systemd stdout and stderr both reach the journal.
         report = self.report()
-        for line in format_report(report):
-            log.info("%s", line)
         if self.cfg.report_json:
             try:
                 with open(self.cfg.report_json, "w", encoding="utf-8") as fh:
@@ -404,7 +420,10 @@ class Daemon:
             self.requests.on_message(msg)
             return
         if mtype == "STATUSTEXT":
-            log.info("vehicle says: %s", msg.text)
+            sender = (msg.get_srcSystem(), msg.get_srcComponent())
+            chunk = (str(msg.text), int(getattr(msg, "id", 0)), int(getattr(msg, "chunk_seq", 0)))
+            for whole in self._vehicle_text.add(sender, int(msg.severity), *chunk, t):
+                self._say_vehicle_text(whole.text, whole.complete)
             return
         kind = tel.update(msg, t)
         if kind == "reboot":
@@ -415,6 +434,76 @@ class Daemon:
             self.session.on_status()
         elif kind == "home":
             self.session.on_home()
+
+    @staticmethod
+    def _say_vehicle_text(text: str, complete: bool) -> None:
+        log.info("vehicle says: %s%s", text, "" if complete else " [...]")
+
+    def waiting_for(self, now: float) -> str | None:
+        """What the daemon waits for before it can engage, as one line (None: nothing).
+
+        Logged every ``WAIT_STATUS_PERIOD_S`` while not engaged, so a silent start says why.
+        """
+        tel, st = self.telemetry, self.state
+        where = self.cfg.connect
+        if self.link is not None and self.link.local_address is not None:
+            host, port = self.link.local_address
+            where += f" (local {host}:{port})"
+        if tel.target_system is None or self.last_vehicle_t is None:
+            return f"waiting for a heartbeat on {where}"
+        if st is State.WAITING_LINK:
+            quiet = now - self.last_vehicle_t
+            return f"waiting for the vehicle: nothing heard for {quiet:.0f} s on {where}"
+        if st in (State.ENGAGED, State.DONE):
+            return None
+        if self.mission is None:
+            return "waiting for the vehicle's mission (downloading)"
+        if tel.frame is None:
+            return "waiting for HOME_POSITION (the local origin)"
+        far = self.far_away()
+        if far is not None:
+            return far
+        c = self.conditions(now)
+        if c.blocker is not None:
+            return f"{st.value}: not engaging: {c.blocker}"
+        if not c.fresh:
+            return f"{st.value}: waiting for telemetry: {c.stale}"
+        if st is State.FAILSAFE:
+            return f"FAILSAFE: {c.fault or 'waiting for fresh telemetry'}"
+        spec = self.encoder.spec if self.encoder is not None else None
+        want = spec.mode_name if spec is not None else "the output's mode"
+        now_is = f"vehicle in {c.mode}, {'armed' if c.armed else 'disarmed'}"
+        return f"READY: waiting for {want} and armed ({now_is})"
+
+    def far_away(self) -> str | None:
+        """The vehicle is far from the mission's origin: where it is, and what to do."""
+        far, frame = self.telemetry.far_fix, self.telemetry.frame
+        if far is None or frame is None:
+            return None
+        km = far.distance_m / 1000.0
+        return (
+            f"the vehicle is at {far.lat_deg:.5f}, {far.lon_deg:.5f}, {km:,.1f} km (great circle) "
+            f"from the mission origin {frame.lat0_deg:.5f}, {frame.lon0_deg:.5f}: its positions "
+            f"are refused beyond {self.telemetry.limits.max_range_m / 1000:g} km. Bring the boat "
+            "to the mission, use a mission near the boat, or start the simulator at the "
+            "mission (usv-sitl --mission FILE)"
+        )
+
+    def _status_line(self, now: float) -> None:
+        """Every few seconds while not engaged: what the daemon waits for; stale vehicle text."""
+        for whole in self._vehicle_text.flush(now):
+            self._say_vehicle_text(whole.text, whole.complete)
+        if not self._far_warned and self.telemetry.far_fix is not None:
+            self._far_warned = True  # at once, the first time; then with the status lines
+            log.warning("%s", self.far_away())
+            self.statustext("USV: vehicle far from mission origin", mavlink2.MAV_SEVERITY_WARNING)
+            self._last_wait_t = now
+        if self.state is State.ENGAGED or now - self._last_wait_t < WAIT_STATUS_PERIOD_S:
+            return
+        self._last_wait_t = now
+        text = self.waiting_for(now)
+        if text is not None:
+            log.info("%s", text)
 
     def _vehicle_identified(self) -> None:
         tel = self.telemetry
@@ -498,6 +587,7 @@ class Daemon:
         new, reason = next_state(self.state, self.conditions(now))
         if new is not self.state:
             self._transition(new, reason, now)
+        self._status_line(now)
         enc = self.encoder
         if enc is None:
             return
@@ -568,7 +658,8 @@ class Daemon:
                 self.observer_state = self.observer.initial_state(u, v)
         if self.t_engaged is None:
             self.t_engaged = now
-        log.info("following %s from s = %s m", mission.name, ctl.s)
+        start = "the nearest point of the path" if ctl.s is None else f"s = {ctl.s:.1f} m"
+        log.info("following %s from %s", mission.name, start)
 
     def _reengage_s(
         self, path: Path, s_last: float | None, x: float, y: float, now: float

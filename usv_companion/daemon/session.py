@@ -131,7 +131,8 @@ class Session:
         finally:
             d.consumers.remove(exchange)
         mission = mission_from_items(items, name="vehicle", smoothing=0.5)
-        log.info("vehicle mission: %d legs, %.0f m", len(mission.legs), mission.path.length)
+        n = len(mission.legs)
+        log.info("vehicle mission: %d leg%s, %.0f m", n, "" if n == 1 else "s", mission.path.length)
         d.bind_mission(mission)
 
     async def wait_home(self) -> None:

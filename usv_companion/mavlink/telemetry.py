@@ -52,7 +52,7 @@ from typing import Any
 
 from ..controller import VesselState
 from ..errors import MissionError
-from ..mission.geodesy import LocalFrame
+from ..mission.geodesy import LocalFrame, great_circle_m
 from ..vessel import VesselModel
 from .link import MAVMessage, bad_data_reason, mavlink2
 
@@ -441,6 +441,15 @@ class _Velocity:
     ve: float
 
 
+@dataclass(frozen=True)
+class FarFix:
+    """The last GLOBAL_POSITION_INT refused for being beyond ``max_range_m`` of the origin."""
+
+    lat_deg: float
+    lon_deg: float
+    distance_m: float  # great circle from the local origin (m)
+
+
 class Telemetry:
     """Turns the vehicle's messages into :class:`VehicleState` and :class:`VehicleStatus`.
 
@@ -474,6 +483,7 @@ class Telemetry:
     ) -> None:
         self.frame: LocalFrame | None = None
         self.origin_source: str | None = None
+        self.far_fix: FarFix | None = None  # the vehicle is far from the origin (None: not)
         self._gate: deque[_Position] = deque(maxlen=GATE_REFERENCES)  # the last good fixes
         if origin is not None:
             self.set_origin(origin[0], origin[1], "mission")
@@ -685,8 +695,14 @@ class Telemetry:
             return None
         x, y = self.frame.to_local(lat, lon)
         if not _finite(x, y) or math.hypot(x, y) > self.limits.max_range_m:
+            # a real fix, only far from the origin (a vehicle elsewhere than the mission):
+            # kept, with its great-circle distance, so the daemon can say so (issue 14, item 2)
+            self.far_fix = FarFix(
+                lat, lon, great_circle_m(self.frame.lat0_deg, self.frame.lon0_deg, lat, lon)
+            )
             self.reject("absurd GLOBAL_POSITION_INT")
             return None
+        self.far_fix = None
         t, rebooted = self._place("GLOBAL_POSITION_INT", boot_ms, t_received)
         if t is None:
             return "reboot" if rebooted else None

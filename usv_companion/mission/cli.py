@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError, LinkError, MissionError, ProtocolError, UsvError
+from ..vessel_io import vessel_name_for
+from .formats import check_any_mission, peek
 from .loader import check_mission, load_mission
 from .model import Mission
 
@@ -165,11 +167,20 @@ def _conversion_args(p: argparse.ArgumentParser) -> None:
 
 
 def _out(text: str = "") -> None:
-    print(text, flush=True)
+    # one write per line: print() writes the text and the newline apart, and a reader merging
+    # stdout and stderr could put a note between them ("...in the missionnote: item 4")
+    sys.stdout.write(text + "\n")
+    sys.stdout.flush()
 
 
 def _err(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
+    sys.stderr.write(text + "\n")
+    sys.stderr.flush()
+
+
+def _notes(notes: list[str]) -> None:
+    for n in notes:
+        _err(f"note: {n}")
 
 
 # --------------------------------------------------------------------------- validate
@@ -178,7 +189,7 @@ def _err(text: str) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     bad = False
     for f in args.files:
-        result = check_mission(f)
+        result = check_any_mission(f)
         if result.errors:
             bad = True
             for e in result.errors:
@@ -187,6 +198,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             m = result.mission
             assert m is not None
             _out(f"{f}: ok ({_plural(len(m.legs), 'leg')}, {m.path.length:.1f} m)")
+            _notes(result.notes)
     return EXIT_INVALID if bad else EXIT_OK
 
 
@@ -195,31 +207,62 @@ def _plural(n: int, word: str) -> str:
 
 
 def _load_or_report(file: str) -> Mission | None:
-    result = check_mission(file)
+    """The mission of a YAML, .plan or WPL file (its notes on stderr), or None (errors out)."""
+    result = check_any_mission(file)
     if result.errors:
         for e in result.errors:
             _out(e.format())
         return None
+    _notes(result.notes)
     return result.mission
 
 
 # --------------------------------------------------------------------------- show
 
 
-def leg_table(m: Mission) -> list[str]:
-    """One line per leg: number, kind, label, length, speed, duration, start and end."""
-    lines = []
+def _m(v: float) -> str:
+    """A coordinate in metres to 0.1 m, never "-0.0"."""
+    text = f"{float(v):.1f}"
+    return "0.0" if text == "-0.0" else text
+
+
+def leg_table(m: Mission, source_lines: bool = True) -> list[str]:
+    """The legs as an aligned table: number, kind, label, length, speed, duration, start and
+    end (north, east m), and the source line (``source_lines``: the file is the YAML read)."""
+    rows = []
     for i, leg in enumerate(m.legs, start=1):
         a, b = m.path.eval(leg.s_start), m.path.eval(leg.s_end)
-        dur = leg.length / leg.speed
-        label = f" {leg.label!r}" if leg.label else ""
-        where = f"line {leg.line}" if leg.line else ""
-        lines.append(
-            f"  {i:>3} {leg.kind:<9}{label:<14} {leg.length:>9.1f} m  {leg.speed:>5.2f} m/s  "
-            f"{_duration(dur):>8}  ({float(a.x):.1f}, {float(a.y):.1f}) -> "
-            f"({float(b.x):.1f}, {float(b.y):.1f})  {where}"
+        rows.append(
+            (
+                str(i),
+                leg.kind,
+                repr(leg.label) if leg.label else "",
+                f"{leg.length:.1f} m",
+                f"{leg.speed:.2f} m/s",
+                _duration(leg.length / leg.speed),
+                f"({_m(a.x)}, {_m(a.y)}) -> ({_m(b.x)}, {_m(b.y)})",
+                f"line {leg.line}" if leg.line and source_lines else "",
+            )
         )
-    return lines
+    head = ("#", "kind", "label", "length", "speed", "duration", "from -> to (north, east m)", "")
+    width = [max(len(r[k]) for r in (head, *rows)) for k in range(len(head))]
+    right = (0, 3, 4, 5)  # numbers right-aligned
+
+    def line(r: tuple[str, ...]) -> str:
+        cells = [c.rjust(width[k]) if k in right else c.ljust(width[k]) for k, c in enumerate(r)]
+        return ("    " + "  ".join(cells)).rstrip()
+
+    return [line(head), *(line(r) for r in rows)]
+
+
+def file_kind_of(file: str) -> str:
+    """'yaml', 'plan' or 'wpl' (by name, then content); 'yaml' when it cannot tell."""
+    from .qgc import file_kind
+
+    try:
+        return file_kind(file, peek(file))
+    except MissionError:
+        return "yaml"
 
 
 def _duration(seconds: float) -> str:
@@ -239,21 +282,25 @@ def cmd_show(args: argparse.Namespace) -> int:
     duration = sum(leg.length / leg.speed for leg in m.legs)
     pts = m.path.sample()
     lo, hi = pts.min(axis=0), pts.max(axis=0)
-    _out(f"mission {m.name} ({m.frame} frame{', vessel ' + m.vessel if m.vessel else ''})")
+    vessel, warning = vessel_name_for(None, m.vessel)
+    _out(f"mission {m.name} ({m.frame} frame, vessel {vessel})")
+    if warning is not None:
+        _err(f"warning: {warning}")
     _out(
         f"  guidance {m.guidance.name}, gains k1={m.gains.k1:g} k2={m.gains.k2:g} "
         f"k3={m.gains.k3:g}, end: {m.end}"
     )
-    _out(f"  legs ({len(m.legs)}):       length     speed  duration  from -> to (north, east m)")
-    for line in leg_table(m):
+    _out(f"  {_plural(len(m.legs), 'leg')}:")
+    yaml_file = file_kind_of(args.file) == "yaml"
+    for line in leg_table(m, source_lines=yaml_file):
         _out(line)
     _out(
         f"  total length {total:.1f} m, estimated duration {_duration(duration)} at the "
         f"mission speeds{' (one lap)' if m.end == 'loop' else ''}"
     )
     _out(
-        f"  bounding box: north {lo[0]:.1f} .. {hi[0]:.1f} m, east {lo[1]:.1f} .. {hi[1]:.1f} m "
-        f"({hi[0] - lo[0]:.1f} x {hi[1] - lo[1]:.1f} m)"
+        f"  bounding box: north {_m(lo[0])} .. {_m(hi[0])} m, east {_m(lo[1])} .. {_m(hi[1])} m "
+        f"({_m(hi[0] - lo[0])} x {_m(hi[1] - lo[1])} m)"
     )
     if m.origin is not None:
         from .geodesy import LocalFrame
@@ -268,7 +315,8 @@ def cmd_show(args: argparse.Namespace) -> int:
     if m.initial is not None:
         st = m.initial
         _out(
-            f"  start state x={st.x:g} y={st.y:g} psi={math.degrees(st.psi):g} deg u={st.u:g}; "
+            f"  start state x={_m(st.x)} y={_m(st.y)} m, psi={math.degrees(st.psi) + 0.0:g} deg, "
+            f"u={st.u + 0.0:g} m/s; "
             f"s0={'projection' if m.s0 is None else f'{m.s0:g} m'}"
         )
     return EXIT_OK
@@ -322,7 +370,7 @@ def plot_mission(m: Mission, out_png: str | FsPath) -> None:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-        ax.set_title(f"{m.name}: {m.path.length:.0f} m, {len(m.legs)} legs, end {m.end}")
+        ax.set_title(f"{m.name}: {m.path.length:.0f} m, {_plural(len(m.legs), 'leg')}, end {m.end}")
         fig.savefig(out_png, dpi=110)
     finally:
         plt.close(fig)
@@ -352,19 +400,24 @@ def cmd_plot(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- convert
 
 
-def _write_items(items: list[Any], out: str, name: str, args: argparse.Namespace) -> list[str]:
-    """Write items as YAML, .plan or WPL (by extension); returns notes. Raises MissionError."""
+def _write_items(
+    items: list[Any], out: str, name: str, args: argparse.Namespace, vessel: str | None = None
+) -> list[str]:
+    """Write items as YAML, .plan or WPL (by extension); returns notes. Raises MissionError.
+
+    ``vessel`` (the source mission's) goes into a YAML or .plan; WPL has no place for it.
+    """
     from .items import DEFAULT_SPEED_M_S, document_to_yaml, items_to_document
     from .loader import check_mission_text
     from .qgc import file_kind, write_plan, write_wpl
 
     kind = file_kind(out)
     if kind == "plan":
-        text = write_plan(items)
+        text = write_plan(items, vessel=vessel)
         notes: list[str] = []
     elif kind == "wpl":
         text = write_wpl(items)
-        notes = []
+        notes = [f"WPL has no place for the vessel ({vessel}); it is not kept"] if vessel else []
     else:
         template = load_mission(args.template) if args.template else None
         doc = items_to_document(
@@ -373,6 +426,7 @@ def _write_items(items: list[Any], out: str, name: str, args: argparse.Namespace
             default_speed=args.speed if args.speed is not None else DEFAULT_SPEED_M_S,
             smoothing=args.smoothing,
             template=template,
+            vessel=vessel,
         )
         text = document_to_yaml(doc, header=f"{name}: made by usv-companion from MAVLink items")
         check = check_mission_text(text, out)
@@ -389,10 +443,10 @@ def _write_items(items: list[Any], out: str, name: str, args: argparse.Namespace
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from .qgc import file_kind
+    from .qgc import file_kind, plan_vessel
 
     try:
-        in_kind = file_kind(args.input, _peek(args.input))
+        in_kind = file_kind(args.input, peek(args.input))
         out_kind = file_kind(args.output)
         if in_kind == "yaml":
             result = check_mission(args.input)
@@ -408,27 +462,20 @@ def cmd_convert(args: argparse.Namespace) -> int:
             from .items import mission_to_items
 
             plan = mission_to_items(m, args.tolerance)
-            items, name, notes = plan.items, m.name, plan.notes
+            items, name, notes, vessel = plan.items, m.name, plan.notes, m.vessel
         else:
+            from ..yamlsrc import read_file
             from .qgc import read_items
 
             items, name, notes = read_items(args.input), FsPath(args.input).stem, []
-        notes += _write_items(items, args.output, name, args)
+            vessel = plan_vessel(read_file(args.input, MissionError)) if in_kind == "plan" else None
+        notes += _write_items(items, args.output, name, args, vessel)
     except MissionError as exc:
         _out(exc.format())
         return EXIT_INVALID
-    for n in notes:
-        _err(f"note: {n}")
+    _notes(notes)
     _out(f"wrote {args.output} ({len(items)} items, home included)")
     return EXIT_OK
-
-
-def _peek(file: str) -> str | None:
-    try:
-        with open(file, "rb") as fh:
-            return fh.read(64).decode("utf-8", "replace")
-    except OSError:
-        return None
 
 
 # --------------------------------------------------------------------------- upload / download
@@ -439,7 +486,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
     from .qgc import file_kind, read_items
 
     try:
-        kind = file_kind(args.file, _peek(args.file))
+        kind = file_kind(args.file, peek(args.file))
         if kind == "yaml":
             result = check_mission(args.file)
             if result.errors:
@@ -451,8 +498,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
             plan = mission_to_items(m, args.tolerance)
             items = plan.items
             _out(f"mission {m.name}: {plan.summary()}; curves sampled within {args.tolerance:g} m")
-            for n in plan.notes:
-                _err(f"note: {n}")
+            _notes(plan.notes)
         else:
             items = read_items(args.file)
             _out(f"{args.file}: {len(items)} items")
@@ -537,8 +583,7 @@ def cmd_download(args: argparse.Namespace) -> int:
     except MissionError as exc:
         _out(exc.format())
         return EXIT_INVALID
-    for n in notes:
-        _err(f"note: {n}")
+    _notes(notes)
     _out(f"wrote {args.out}")
     return EXIT_OK
 

@@ -12,15 +12,21 @@ iteration on
 which converges to h = 0 in two or three steps (the correction shrinks by a factor d/R each time).
 The round trip is exact to well below a millimetre at 10 km; against a geodesic reference
 (Vincenty) the plane's distances differ by d^3 / (6 R^2), 4 mm at 10 km.
+
+Far from the origin the plane means nothing (it folds back beyond a quarter of the globe: a
+point 15,800 km away lies 3,900 km from the origin in it), so a distance to report is the
+great-circle (geodesic) one, :func:`great_circle_m`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pymap3d
+import pymap3d.vincenty
 
 from ..errors import MissionError
 
@@ -61,6 +67,23 @@ class LocalFrame:
             down = down + np.asarray(h)
         lon = (np.asarray(lon) + 180.0) % 360.0 - 180.0
         return _out(lat), _out(lon)
+
+
+def great_circle_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: float) -> float:
+    """The geodesic distance on the WGS-84 ellipsoid between two surface points (m).
+
+    Vincenty's inverse formula (pymap3d ``vincenty.vdist``); for nearly antipodal points, where
+    it may not converge, the haversine distance on the mean sphere (R = 6 371 km).
+    """
+    d = float(np.asarray(pymap3d.vincenty.vdist(lat1_deg, lon1_deg, lat2_deg, lon2_deg)[0]))
+    if math.isfinite(d):
+        return d
+    p1, p2 = math.radians(lat1_deg), math.radians(lat2_deg)
+    a = (
+        math.sin((p2 - p1) / 2) ** 2
+        + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2_deg - lon1_deg) / 2) ** 2
+    )
+    return 2.0 * 6_371_000.0 * math.asin(min(1.0, math.sqrt(a)))
 
 
 def _out(v: Any) -> ArrayLike:

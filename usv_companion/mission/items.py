@@ -39,12 +39,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ..errors import MissionError
 from . import geometry
-from .geodesy import LocalFrame
+from .geodesy import LocalFrame, great_circle_m
 from .model import Mission
 
 NAV_WAYPOINT = mavlink2.MAV_CMD_NAV_WAYPOINT  # 16
 NAV_LOITER_UNLIM = mavlink2.MAV_CMD_NAV_LOITER_UNLIM  # 17
 NAV_LOITER_TURNS = mavlink2.MAV_CMD_NAV_LOITER_TURNS  # 18
+NAV_RETURN_TO_LAUNCH = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH  # 20
 DO_JUMP = mavlink2.MAV_CMD_DO_JUMP  # 177
 DO_CHANGE_SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED  # 178
 FRAME_GLOBAL = mavlink2.MAV_FRAME_GLOBAL  # 0: home, as ArduPilot sends it
@@ -264,6 +265,7 @@ def items_to_document(
     default_speed: float = DEFAULT_SPEED_M_S,
     smoothing: float | None = None,
     template: Mission | None = None,
+    vessel: str | None = None,
 ) -> Document:
     """Items (seq 0 = home) as a global-frame mission document.
 
@@ -277,15 +279,18 @@ def items_to_document(
     if not home.has_position or (home.x == 0 and home.y == 0):
         raise MissionError("item 0 (home) has no position")
     origin = {"lat": home.lat_deg, "lon": home.lon_deg}
+    origin_is_home = True
     first = next((it for it in items[1:] if it.has_position), None)
     if first is not None:
-        fx, fy = LocalFrame(home.lat_deg, home.lon_deg).to_local(first.lat_deg, first.lon_deg)
-        if math.hypot(fx, fy) > MAX_HOME_DISTANCE_M:
+        # great-circle: the tangent plane folds back far away (usv_companion.mission.geodesy)
+        d_home = great_circle_m(home.lat_deg, home.lon_deg, first.lat_deg, first.lon_deg)
+        if d_home > MAX_HOME_DISTANCE_M:
             notes.append(
-                f"home is {math.hypot(fx, fy) / 1000:.0f} km from the first waypoint; the "
+                f"home is {d_home / 1000:,.0f} km from the first waypoint (great circle); the "
                 "mission's origin is that waypoint instead"
             )
             origin = {"lat": first.lat_deg, "lon": first.lon_deg}
+            origin_is_home = False
     frame = LocalFrame(origin["lat"], origin["lon"])
     legs: list[dict[str, Any]] = []
     speed: float | None = None
@@ -420,6 +425,22 @@ def items_to_document(
         run.append(p)
         last = p
     flush()
+    if not legs and last is not None and origin_is_home and not _same_place(home, last):
+        # home + one waypoint (+ RTL), as ArduPilot's autotest rover-path-planning-mission.txt:
+        # Rover drives from home to the waypoint (and back on RTL), so the path does too
+        home_p = [home.lat_deg, home.lon_deg]
+        legs.append(_leg("line", {"from": home_p, "to": last}, run_speed, None))
+        notes.append(
+            "one waypoint only: the path starts at home (item 0), from where the vehicle "
+            "drives to it"
+        )
+        rtl = next((it for it in body if it.command == NAV_RETURN_TO_LAUNCH), None)
+        if rtl is not None:
+            legs.append(_leg("line", {"to": home_p}, None, None))
+            skipped = f"item {rtl.seq}: {command_name(rtl.command)} has no path meaning; skipped"
+            notes[:] = [n for n in notes if n != skipped]
+            notes.append(f"item {rtl.seq}: {command_name(rtl.command)} taken as a leg back home")
+            last = home_p
     if not legs:
         raise MissionError(
             "the vehicle mission has no path: it needs at least two waypoints (after home)"
@@ -436,6 +457,8 @@ def items_to_document(
             legs.append(_leg("line", {"to": first_point}, None, None))
     defaults: dict[str, Any] = {"speed": _num(base_speed)}
     doc: dict[str, Any] = {"usv_mission": 1, "name": name, "frame": "global", "origin": origin}
+    if vessel is not None:
+        doc["vessel"] = vessel
     if template is not None:
         if template.vessel is not None:
             doc["vessel"] = template.vessel
@@ -527,6 +550,8 @@ def document_to_yaml(doc: Document | dict[str, Any], header: str = "") -> str:
         )
         return dumper.represent_mapping("tag:yaml.org,2002:map", value.items(), flow_style=flow)
 
+    # a value used twice (one point list in two legs) is written twice, never as &id001/*id001
+    _Dumper.ignore_aliases = lambda self, data: True  # type: ignore[method-assign]
     _Dumper.add_representer(list, rep_list)
     _Dumper.add_representer(dict, rep_dict)
     text = yaml.dump(data, Dumper=_Dumper, sort_keys=False, width=100, allow_unicode=False)

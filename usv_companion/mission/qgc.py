@@ -35,6 +35,9 @@ WPL_HEADER = "QGC WPL 110"
 QGC_FIRMWARE_ARDUPILOT = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
 QGC_VEHICLE_SURFACE_BOAT = 11  # MAV_TYPE_SURFACE_BOAT
 MAX_WPL_ITEMS = 65535
+PLAN_EXTRA_KEY = "usvCompanion"  # our key in a .plan: {"vessel": NAME}; QGC ignores it
+FENCE_COMMANDS = range(5000, 5005)  # MAV_CMD_NAV_FENCE_RETURN_POINT .. _CIRCLE_EXCLUSION
+RALLY_COMMANDS = (5100,)  # MAV_CMD_NAV_RALLY_POINT
 
 
 def _f(v: float) -> str:
@@ -193,8 +196,14 @@ def _split(raw: str) -> tuple[list[str], list[int]]:
 # --------------------------------------------------------------------------- .plan
 
 
-def write_plan(items: Sequence[MissionItem], cruise_speed: float | None = None) -> str:
-    """Items (seq 0 = home) as a QGC .plan JSON document."""
+def write_plan(
+    items: Sequence[MissionItem], cruise_speed: float | None = None, vessel: str | None = None
+) -> str:
+    """Items (seq 0 = home) as a QGC .plan JSON document.
+
+    ``vessel``: the mission's vessel profile, kept under ``PLAN_EXTRA_KEY`` so that a
+    YAML -> .plan -> YAML round trip keeps it (QGroundControl ignores keys it does not know).
+    """
     home = items[0]
     out_items = []
     for it in items[1:]:
@@ -240,7 +249,20 @@ def write_plan(items: Sequence[MissionItem], cruise_speed: float | None = None) 
         "rallyPoints": {"points": [], "version": 2},
         "version": 1,
     }
+    if vessel is not None:
+        plan[PLAN_EXTRA_KEY] = {"vessel": vessel}
     return json.dumps(plan, indent=4) + "\n"
+
+
+def plan_vessel(text: str) -> str | None:
+    """The vessel a .plan written by :func:`write_plan` names (None: none, or not a plan)."""
+    try:
+        doc = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        return None
+    extra = doc.get(PLAN_EXTRA_KEY) if isinstance(doc, dict) else None
+    vessel = extra.get("vessel") if isinstance(extra, dict) else None
+    return vessel if isinstance(vessel, str) and vessel.strip() else None
 
 
 def read_plan(text: str, file: str | None = None) -> list[MissionItem]:
@@ -388,6 +410,9 @@ def file_kind(path: str | FsPath, text: str | None = None) -> str:
     if suffix in (".waypoints", ".wpl", ".mission"):
         return "wpl"
     if text is not None:
+        other = not_a_mission(text)
+        if other is not None:
+            raise MissionError(f"not a mission: {other}", file=str(path))
         head = text.lstrip()[:20]
         if head.startswith(WPL_HEADER):
             return "wpl"
@@ -407,7 +432,44 @@ def read_items(path: str | FsPath) -> list[MissionItem]:
     text = read_file(path, MissionError, max_bytes=20_000_000)
     kind = file_kind(path, text)
     if kind == "wpl":
-        return read_wpl(text, name)
-    if kind == "plan":
-        return read_plan(text, name)
-    raise MissionError("expected a .plan or QGC WPL file", file=name)
+        items = read_wpl(text, name)
+    elif kind == "plan":
+        items = read_plan(text, name)
+    else:
+        raise MissionError("expected a .plan or QGC WPL file", file=name)
+    other = _fence_or_rally_items(items)
+    if other is not None:
+        raise MissionError(f"not a mission: {other}", file=name)
+    return items
+
+
+def not_a_mission(text: str) -> str | None:
+    """What a fence or rally file is, from its first line (None: it may be a mission).
+
+    MAVProxy's ``fence save`` writes ``LAT LON`` lines (the first is the return point), its
+    ``rally save`` writes ``RALLY LAT LON ...`` lines (ArduPilot's autotest keeps both, e.g.
+    Tools/autotest/ArduRover_Tests/AC_Avoidance/rover-fence-ac-avoid.txt and
+    Tools/autotest/ArduRover_Tests/Rally/rover-test-rally.txt).
+    """
+    first = next((ln.strip() for ln in text.splitlines() if ln.strip()), "")
+    words = first.split()
+    if words and words[0].upper() == "RALLY":
+        return "a rally list (RALLY lines); upload rally points with your ground station"
+    if len(words) == 2:
+        try:
+            lat, lon = float(words[0]), float(words[1])
+        except ValueError:
+            return None
+        if -90 <= lat <= 90 and -180 <= lon <= 180:
+            return "a fence list (LAT LON lines); upload the fence with your ground station"
+    return None
+
+
+def _fence_or_rally_items(items: Sequence[MissionItem]) -> str | None:
+    """A WPL or plan of fence or rally items only (a fence/rally list in mission form)."""
+    commands = {it.command for it in items}
+    if commands and all(c in FENCE_COMMANDS for c in commands):
+        return "a fence list (MAV_CMD_NAV_FENCE_* items); upload it as the fence"
+    if commands and all(c in RALLY_COMMANDS for c in commands):
+        return "a rally list (MAV_CMD_NAV_RALLY_POINT items); upload it as rally points"
+    return None

@@ -15,7 +15,7 @@ from pathlib import Path as FsPath
 
 from ..errors import MissionError, SourceError
 from ..yamlsrc import Map, Mark, Node, Scalar, Seq, describe, did_you_mean, error_at
-from .geodesy import LocalFrame
+from .geodesy import LocalFrame, great_circle_m
 
 # Limits beyond which a value is a typo, not a mission.
 MAX_COORD_M = 100_000.0  # local coordinates, and global points, within 100 km of the origin
@@ -212,9 +212,11 @@ class MissionReader(Reader):
                     return None
             x, y = self.frame.to_local(lat, lon)
             if math.hypot(x, y) > MAX_COORD_M:
+                # the distance said is the great-circle one: the tangent plane folds back
+                d = great_circle_m(self.frame.lat0_deg, self.frame.lon0_deg, lat, lon)
                 self.err(
                     node,
-                    f"{ctx}: {field} is {math.hypot(x, y) / 1000:.1f} km from the origin "
+                    f"{ctx}: {field} is {d / 1000:,.1f} km from the origin "
                     f"(the limit is {MAX_COORD_M / 1000:g} km)",
                 )
                 return None
