@@ -1,6 +1,6 @@
 """``usv-sitl``: a MAVLink boat over UDP that behaves like ArduPilot Rover in a boat frame.
 
-    usv-sitl [--vessel NAME|FILE] [--origin LAT,LON] [--initial x,y,psi,u,v,r]
+    usv-sitl [--vessel NAME|FILE] [--mission FILE] [--origin LAT,LON] [--initial x,y,psi,u,v,r]
              [--out udp:127.0.0.1:14550 ...] [--speedup N] [--seed N]
              [--current SPEED_M_S@DIR_DEG] [--wind SPEED_M_S@DIR_DEG[,GUST_STD]]
              [--waves HS_M@DIR_DEG[,PERIOD_S]] [--noise POS_M[,VEL_M_S[,HDG_DEG]]]
@@ -13,6 +13,10 @@ SIGTERM or after ``--duration`` simulated seconds; 2 on a bad command line or ve
 
 ``--initial`` takes psi in degrees and (u, v, r) as water-relative body velocities (m/s, m/s,
 deg/s). ``--speedup 0`` runs as fast as possible.
+
+``--mission FILE`` (YAML, QGC ``.plan`` or WPL) puts the boat where that mission expects it: the
+origin is the mission's, and the boat starts in the mission's ``start.state``, or else at the
+start of the path heading along it. ``--origin`` and ``--initial`` given as well win.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ from usv_companion.mavlink.signing import Signer, load_key
 from usv_companion.vessel import VesselModel
 
 DEFAULT_VESSEL = "cybership2-paper"
+DEFAULT_ORIGIN = "-35.363262,149.165237"  # ArduPilot SITL's default home, CMAC (Canberra)
+DEFAULT_INITIAL = "0,0,0,0,0,0"
 
 
 def load_vessel(text: str) -> VesselModel:
@@ -70,8 +76,20 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_DefaultsFormatter,
     )
     p.add_argument("--vessel", default=DEFAULT_VESSEL, help="profile name or YAML file")
-    p.add_argument("--origin", default="-35.363262,149.165237", help="LAT,LON of local (0, 0)")
-    p.add_argument("--initial", default="0,0,0,0,0,0", help="x,y,psi_deg,u,v,r_deg_s")
+    p.add_argument(
+        "--mission",
+        metavar="FILE",
+        help="start at this mission's origin and start (YAML, .plan or WPL)",
+    )
+    p.add_argument(
+        "--origin",
+        help=f"LAT,LON of local (0, 0) (default: the --mission's origin, else {DEFAULT_ORIGIN})",
+    )
+    p.add_argument(
+        "--initial",
+        help="x,y,psi_deg,u,v,r_deg_s (default: the --mission's start, else "
+        f"{DEFAULT_INITIAL})",
+    )
     p.add_argument(
         "--out", action="append", default=[], help="udp:HOST:PORT to stream to (repeatable)"
     )
@@ -95,16 +113,41 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def mission_placement(file: str | None) -> tuple[str, str]:
+    """(--origin, --initial) texts that put the boat where mission ``file`` expects it.
+
+    The mission's origin (a local-frame mission has none: the default origin); its
+    ``start.state``, or else the path's start heading along the path, at rest.
+    """
+    if file is None:
+        return DEFAULT_ORIGIN, DEFAULT_INITIAL
+    from usv_companion.mission.formats import load_any_mission
+
+    mission, _ = load_any_mission(file)
+    origin = DEFAULT_ORIGIN
+    if mission.origin is not None:
+        origin = f"{mission.origin[0]!r},{mission.origin[1]!r}"
+    st = mission.initial
+    if st is not None:
+        initial = (st.x, st.y, math.degrees(st.psi), st.u, st.v, math.degrees(st.r))
+    else:
+        p0 = mission.path.eval(0.0 if mission.s0 is None else mission.s0)
+        initial = (float(p0.x), float(p0.y), math.degrees(float(p0.phi)), 0.0, 0.0, 0.0)
+    return origin, ",".join(repr(float(v)) for v in initial)
+
+
 def build_server(args: argparse.Namespace) -> Server:
     """Everything from the parsed command line; raises ValueError / UsvError on bad input."""
     vessel = load_vessel(args.vessel)
     if not args.out:
         raise ValueError("at least one --out udp:HOST:PORT is needed")
     outs = [parse_out(o) for o in args.out]
-    lat0, lon0 = _floats(args.origin, 2, "origin")
+    origin_text, initial_text = mission_placement(args.mission)
+    origin_text = args.origin or origin_text
+    lat0, lon0 = _floats(origin_text, 2, "origin")
     if not (-90 <= lat0 <= 90 and -180 <= lon0 <= 180):
-        raise ValueError(f"--origin: latitude/longitude out of range: {args.origin!r}")
-    x, y, psi_deg, u, v, r_deg = _floats(args.initial, 6, "initial")
+        raise ValueError(f"--origin: latitude/longitude out of range: {origin_text!r}")
+    x, y, psi_deg, u, v, r_deg = _floats(args.initial or initial_text, 6, "initial")
     if not (math.isfinite(args.speedup) and args.speedup >= 0):
         raise ValueError("--speedup must be >= 0")
     if not (math.isfinite(args.loop_rate) and 1 <= args.loop_rate <= 1000):

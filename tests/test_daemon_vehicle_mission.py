@@ -42,7 +42,7 @@ def test_the_daemon_downloads_the_vehicles_mission_and_follows_it() -> None:
             daemon.wait_for_line("-> ENGAGED", 40.0)
             log = daemon.log()
             assert "downloading the vehicle's mission" in log
-            assert "vehicle mission: 1 legs" in log
+            assert "vehicle mission: 1 leg, " in log  # "1 legs" was issue 14, item 12
             t_eng = relay.wait_for(
                 "to_vehicle", lambda msg: msg.get_type() == "RC_CHANNELS_OVERRIDE", 5.0
             ).t

@@ -240,11 +240,14 @@ def leg_table(m: Mission, source_lines: bool = True) -> list[str]:
                 f"{leg.length:.1f} m",
                 f"{leg.speed:.2f} m/s",
                 _duration(leg.length / leg.speed),
-                f"({_m(a.x)}, {_m(a.y)}) -> ({_m(b.x)}, {_m(b.y)})",
+                f"({_m(a.x)}, {_m(a.y)})",
+                "->",
+                f"({_m(b.x)}, {_m(b.y)})",
                 f"line {leg.line}" if leg.line and source_lines else "",
             )
         )
-    head = ("#", "kind", "label", "length", "speed", "duration", "from -> to (north, east m)", "")
+    head = ("#", "kind", "label", "length", "speed", "duration", "from", "", "to (north, east m)")
+    head = (*head, "")
     width = [max(len(r[k]) for r in (head, *rows)) for k in range(len(head))]
     right = (0, 3, 4, 5)  # numbers right-aligned
 

@@ -51,8 +51,12 @@ def check_any_mission(
     from .qgc import file_kind, plan_vessel, read_items
 
     name = str(file)
+    head = peek(name)
+    if head is None:  # missing, a directory, unreadable: the YAML reader says which
+        result = check_mission(name)
+        return AnyMission(result.mission, result.errors)
     try:
-        kind = file_kind(name, peek(name))
+        kind = file_kind(name, head)
     except MissionError as exc:
         return AnyMission(None, (exc,))
     if kind == "yaml":
