@@ -87,8 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--initial",
-        help="x,y,psi_deg,u,v,r_deg_s (default: the --mission's start, else "
-        f"{DEFAULT_INITIAL})",
+        help=f"x,y,psi_deg,u,v,r_deg_s (default: the --mission's start, else {DEFAULT_INITIAL})",
     )
     p.add_argument(
         "--out", action="append", default=[], help="udp:HOST:PORT to stream to (repeatable)"
