@@ -205,3 +205,18 @@ def test_usv_sitl_mission_without_a_start_state_starts_on_the_path() -> None:
     p0 = m.path.eval(0.0)
     assert (x, y) == pytest.approx((float(p0.x), float(p0.y)))
     assert (u, v, r) == (0.0, 0.0, 0.0) and -180.0 <= psi_deg <= 360.0
+
+
+def test_a_far_home_is_noted_with_its_great_circle_distance() -> None:
+    """A vehicle at Canberra holding the Trondheim mission (the issue's 3,860 km vs 15,830 km)."""
+    from usv_companion.mission.items import MissionItem, items_to_document, mission_to_items
+
+    items = mission_to_items(load_mission(CASE2), home=(-35.363262, 149.165237)).items
+    assert items[0].x == round(-35.363262 * 1e7)
+    doc = items_to_document(items)
+    note = next(n for n in doc.notes if n.startswith("home is"))
+    first = next(it for it in items[1:] if it.has_position)
+    km = great_circle_m(-35.363262, 149.165237, first.lat_deg, first.lon_deg) / 1000
+    assert f"home is {km:,.0f} km from the first waypoint (great circle)" in note
+    assert 15_700 < km < 15_900
+    assert isinstance(items[0], MissionItem)
