@@ -196,3 +196,4 @@ def yaw_law(
     r_dot_cmd = (-k2 * theta2 - k3 * theta3 - drift.A + phi_sf_ddot + phi_los_ddot) / den
     tau_r = vessel.m33 * r_dot_cmd - (vessel.m11 - vessel.m22) * u * v + vessel.d33 * r
     return tau_r, r_dot_cmd
+

@@ -339,7 +339,9 @@ def simulate_batch(
             else:  # the law saw noisy data: the true errors from the true state
                 geo = path.eval(s)
                 beta = ops.atan2(v_g, u_g)
-                x_e, y_e, phi_e = serret_frenet_errors(state[0], state[1], state[2], beta, geo, ops)
+                x_e, y_e, phi_e = serret_frenet_errors(
+                    state[0], state[1], state[2], beta, geo, ops
+                )
             values = (
                 state[0],
                 state[1],
