@@ -103,7 +103,10 @@ class FakeRig:
         """Fake time of the first set-point the vehicle received after the daemon engaged."""
         t_log, _ = await self.wait_for_line("-> ENGAGED", limit_s)
         seen = await self.wait_for(
-            lambda m: m.get_type() in ("RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"),
+            lambda m: (
+                m.get_type()
+                in ("RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL", "SET_POSITION_TARGET_LOCAL_NED")
+            ),
             5.0,
             after=t_log - 1.0,
             what="set-point",

@@ -10,7 +10,9 @@
 sends is framed by pymavlink into bytes and parsed again by the vehicle, and the other way round,
 so CRCs, lengths and the dialect are the real ones. Delivery is one event-loop pass later (as a
 datagram would be), stamped with the fake clock. ``vehicle.cut = True`` drops everything both
-ways (a radio link lost).
+ways (a radio link lost). ``vehicle.inject(data)`` puts raw bytes on the daemon's receive path as
+if they came over the same link (a hostile or broken sender between the genuine frames), and
+``vehicle.tamper`` rewrites each genuine frame on its way out (fuzz tests).
 
 :class:`FakeVehicle` is a small sans-IO autopilot after ArduPilot Rover's MAVLink side
 (``libraries/GCS_MAVLink/GCS_Common.cpp``): HEARTBEAT at 1 Hz with the mode and the armed flag;
@@ -162,6 +164,10 @@ class FakeVehicle:
         self.intervals_s: dict[int, float] = {}  # message id -> period (s)
         self.cut = False  # drop everything both ways
         self.drop_types: set[str] = set()  # message types the vehicle's link loses (one stream)
+        # what goes on the wire in place of each genuine frame (msg, bytes) -> datagrams; the
+        # frame counts as sent (``sent``) only when its own bytes are among them
+        self.tamper: Callable[[MAVMessage, bytes], list[bytes]] | None = None
+        self.injected: list[tuple[float, bytes]] = []  # raw datagrams put on the link by a test
         self.ignore_commands: dict[int, int] = {}  # command id -> how many to leave unanswered
         self.missions = MissionServer(round(origin[0] * 1e7), round(origin[1] * 1e7))
         self.answer_missions = True  # False: the mission protocol goes unanswered
@@ -239,14 +245,26 @@ class FakeVehicle:
     def boot_ms(self) -> int:
         return round(1e3 * (self.clock.now() - self._t_boot)) & 0xFFFFFFFF
 
+    def inject(self, data: bytes) -> None:
+        """Deliver raw bytes to the daemon as one datagram from the vehicle's link (dropped when
+        the link is cut). Not recorded in ``sent``: only genuine frames are."""
+        if self.cut or self._loop is None:
+            return
+        self.injected.append((self.clock.now(), data))
+        for link in self._links:
+            self._loop.call_soon(link.deliver, data)
+
     def send(self, msg: MAVMessage) -> None:
         if self.cut or self._loop is None or msg.get_type() in self.drop_types:
             return
         self._mav.send(msg)
-        self.sent.append(Seen(self.clock.now(), msg))
         data = self._out.data
-        for link in self._links:
-            self._loop.call_soon(link.deliver, data)
+        wire = [data] if self.tamper is None else self.tamper(msg, data)
+        if any(chunk is data for chunk in wire):
+            self.sent.append(Seen(self.clock.now(), msg))
+        for chunk in wire:
+            for link in self._links:
+                self._loop.call_soon(link.deliver, chunk)
 
     def receive(self, data: bytes) -> None:
         for msg in self._in.parse_buffer(data) or []:
