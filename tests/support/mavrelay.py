@@ -11,7 +11,11 @@ arrival time (``time.monotonic``). The test can:
 * read what the daemon sent (``to_vehicle``): set-points, heartbeats, STATUSTEXT;
 * cut the link (``cut = True`` drops both directions; the relay still records what arrives);
 * inject its own messages to the vehicle (``send_to_vehicle``) as another GCS would;
-* learn the daemon's address (``daemon_addr``) to flood it.
+* learn the daemon's address (``daemon_addr``) to flood it;
+* drop one stream to the daemon (``drop_types``: a datagram whose messages are all of these
+  types is not forwarded), delay (``delay_s``) and duplicate (``duplicate``) what goes to the
+  daemon, and inject frames into the daemon as if from the vehicle (``send_to_daemon``);
+  ``forwarded`` keeps what actually went on to the daemon, with its send time.
 
 Everything runs in one thread with a selector; :meth:`wait_for` blocks on a condition with a
 timeout, never on a fixed sleep.
@@ -19,6 +23,8 @@ timeout, never on a fixed sleep.
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import os
 import selectors
 import socket
@@ -64,6 +70,13 @@ class MavRelay:
         self.cut = False
         self.from_vehicle: list[Seen] = []
         self.to_vehicle: list[Seen] = []
+        self.forwarded: list[Seen] = []  # what went on to the daemon (genuine and injected)
+        self.drop_types: frozenset[str] = frozenset()
+        self.delay_s = 0.0  # added to every datagram to the daemon (s)
+        self.duplicate = False  # every datagram to the daemon twice
+        self._due: list[tuple[float, int, bytes, list[Any]]] = []  # (when, seq, data, msgs)
+        self._seq = itertools.count()
+        self._lock = threading.Lock()
         self.cond = threading.Condition()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavrelay", daemon=True)
@@ -97,7 +110,10 @@ class MavRelay:
         sel.register(self.sitl_sock, selectors.EVENT_READ, "sitl")
         sel.register(self.daemon_sock, selectors.EVENT_READ, "daemon")
         while not self._stop.is_set():
-            for key, _ in sel.select(timeout=0.1):
+            self._flush_due()
+            with self._lock:
+                wait = 0.1 if not self._due else self._due[0][0] - time.monotonic()
+            for key, _ in sel.select(timeout=min(0.1, max(0.0, wait))):
                 sock = key.fileobj
                 assert isinstance(sock, socket.socket)
                 try:
@@ -107,9 +123,14 @@ class MavRelay:
                 t = time.monotonic()
                 if key.data == "sitl":
                     self.sitl_addr = addr
-                    self._record(self._parse_vehicle, data, t, self.from_vehicle)
-                    if not self.cut and self.daemon_addr is not None:
-                        self.daemon_sock.sendto(data, self.daemon_addr)
+                    msgs = self._record(self._parse_vehicle, data, t, self.from_vehicle)
+                    types = {m.get_type() for m in msgs}
+                    if types and types <= self.drop_types:
+                        continue
+                    if not self.cut:
+                        self._to_daemon(data, msgs, t + self.delay_s)
+                        if self.duplicate:
+                            self._to_daemon(data, msgs, t + self.delay_s)
                 else:
                     self.daemon_addr = addr
                     self._record(self._parse_daemon, data, t, self.to_vehicle)
@@ -117,14 +138,46 @@ class MavRelay:
                         self.sitl_sock.sendto(data, self.sitl_addr)
         sel.close()
 
-    def _record(self, parser: Any, data: bytes, t: float, into: list[Seen]) -> None:
+    def _record(self, parser: Any, data: bytes, t: float, into: list[Seen]) -> list[Any]:
         try:
             msgs = parser.parse_buffer(data) or []
         except Exception:  # robust parsing should not raise; a test relay never dies of it
             msgs = []
+        msgs = [m for m in msgs if m.get_type() != "BAD_DATA"]
         with self.cond:
-            into.extend(Seen(t, m) for m in msgs if m.get_type() != "BAD_DATA")
+            into.extend(Seen(t, m) for m in msgs)
             self.cond.notify_all()
+        return msgs
+
+    def _to_daemon(self, data: bytes, msgs: list[Any], when: float) -> None:
+        with self._lock:
+            heapq.heappush(self._due, (when, next(self._seq), data, msgs))
+        self._flush_due()
+
+    def _flush_due(self) -> None:
+        """Send every datagram to the daemon whose time has come, in order."""
+        while True:
+            with self._lock:
+                if not self._due or self._due[0][0] > time.monotonic():
+                    return
+                _, _, data, msgs = heapq.heappop(self._due)
+            if self.daemon_addr is None:
+                continue
+            self.daemon_sock.sendto(data, self.daemon_addr)
+            t = time.monotonic()
+            with self.cond:
+                self.forwarded.extend(Seen(t, m) for m in msgs)
+                self.cond.notify_all()
+
+    def send_to_daemon(self, msg: Any, sysid: int = 1, compid: int = 1) -> float:
+        """Inject ``msg`` into the daemon as system ``sysid`` (the vehicle's by default), from
+        the vehicle's side of the relay; returns when it was sent (``time.monotonic``)."""
+        if self.daemon_addr is None:
+            raise AssertionError("the daemon has not sent anything to the relay yet")
+        sink = _Sink()
+        mavlink2.MAVLink(sink, sysid, compid).send(msg)
+        self._to_daemon(sink.buf, [msg], time.monotonic())
+        return time.monotonic()
 
     def send_to_vehicle(self, msg: Any) -> None:
         """Send a message to the SITL as this relay's own system (a second GCS)."""

@@ -67,6 +67,12 @@ COMPONENT_ID = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 HEARTBEAT_PERIOD_S = 1.0
 TCP_LINGER_S = 0.25  # a TCP link stays open, reading, this long after the final neutral (s)
 FAULT_HOLD_S = 1.0  # a fault keeps the daemon in FAILSAFE this long before it retries (s)
+# The stale check looks one tick ahead plus the recent worst lateness of a tick (which decays
+# with this half-life, and counts up to this cap): the tick after the last fresh one may start
+# late, and its neutral must still go out within the timeout (issue 11, item 9; measured over
+# UDP with no margin: 0.484-0.517 s, median 0.507 s, for a 0.5 s timeout).
+LATENESS_HALF_LIFE_S = 2.0
+LATENESS_CAP_S = 0.05
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
 # Re-engaging searches the path within this much of the last s: the distance the boat can have
@@ -194,6 +200,8 @@ class Daemon:
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
         self._fault: tuple[str, float] | None = None  # (reason, until) of the last fault
+        self._lateness = 0.0  # recent worst tick lateness, decaying (s); 0 on a fake clock
+        self._lateness_decay = 0.5 ** (self.period / LATENESS_HALF_LIFE_S)
         self._t_released: float | None = None  # when the operator last took over (clock, s)
         if mission is not None:
             self.bind_mission(mission)
@@ -474,8 +482,10 @@ class Daemon:
         link_up = self.last_vehicle_t is not None and (
             now - self.last_vehicle_t <= self.cfg.link_timeout
         )
-        # look one tick ahead, so that neutral goes out within the timeout (issue 11, item 9)
-        stale = tel.stale_input(now, self.cfg.telemetry_timeout, lead=self.period)
+        # look one tick ahead (and the lateness the next tick may have), so that neutral goes
+        # out within the timeout (issue 11, item 9)
+        lead = self.period + min(self._lateness, LATENESS_CAP_S)
+        stale = tel.stale_input(now, self.cfg.telemetry_timeout, lead=lead)
         st = tel.status
         spec = self.encoder.spec if self.encoder is not None else None
         return Conditions(
@@ -492,6 +502,7 @@ class Daemon:
 
     def _tick(self, tick: Tick) -> None:
         now = tick.start
+        self._lateness = max(tick.lateness, self._lateness * self._lateness_decay)
         age = self.telemetry.age(now)
         if age is not None and self.state is not State.WAITING_LINK:
             self.stats.telemetry_age.add(age)
