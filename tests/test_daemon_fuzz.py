@@ -28,6 +28,7 @@ implementation. Asserted over every example:
 from __future__ import annotations
 
 import math
+import random
 from typing import Any
 
 from hypothesis import HealthCheck, Phase, given, settings
@@ -270,3 +271,42 @@ def test_no_flood_into_the_daemon_makes_a_bad_set_point_or_steers_on_stale_input
             stale = _stale_input(sent, s.t)
             assert stale is None, f"steered at {s.t:.3f} with {stale}; log:\n{rig.log()[-3000:]}"
     assert steering > 0
+
+
+def test_a_late_tick_still_sends_neutral_within_the_timeout() -> None:
+    """Item 9 with a loaded loop, on fake time: some ticks start 18 ms late (the clock's
+    ``lateness``). Looking only one tick ahead, the late tick after the last fresh one sent
+    neutral after the timeout; the daemon also looks ahead by the recent worst lateness."""
+
+    def late(deadline: float) -> float:  # a third of the wake-ups 18 ms late, seeded by time
+        return 0.018 if random.Random(round(deadline * 1e4)).random() < 0.3 else 0.0
+
+    async def scenario(rig: FakeRig) -> None:
+        t0 = await rig.wait_engaged()
+        rig.clock.lateness = late
+        await rig.run_until(t0 + 1.0)
+        vehicle = rig.vehicle
+        gaps: list[float] = []
+        for k in range(12):  # outages at different phases of the tick grid
+            await rig.run_until(rig.clock.now() + 0.007 * k)
+            t_cut = rig.clock.now()
+            last = max(s.t for s in vehicle.sent if s.msg.get_type() == "ATTITUDE")
+            vehicle.drop_types = {"ATTITUDE"}
+            neutral = await rig.wait_for(
+                lambda m: (
+                    m.get_type() == "RC_CHANNELS_OVERRIDE"
+                    and (m.chan1_raw, m.chan3_raw) == (1500, 1500)
+                ),
+                1.0,
+                t_cut,
+                "neutral set-point",
+            )
+            gaps.append(neutral.t - last)
+            vehicle.drop_types = set()
+            await rig.wait_for(
+                lambda m: _is_setpoint(m) and _is_steering(m), 1.0, neutral.t, "steering"
+            )
+            await rig.run_until(rig.clock.now() + 0.5)
+        assert max(gaps) <= 0.3 + 1e-9, gaps
+
+    run_fake(CASE2, scenario, auto_engage=True, telemetry_timeout=0.3)
