@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from tests.support.companion import CASE2, Rig, companion_rig
+from usv_companion.daemon.service import LATENESS_CAP_S
 from usv_companion.mavlink.link import mavlink2
 from usv_companion.mavlink.setpoints import is_neutral
 
@@ -89,6 +90,22 @@ def test_losing_one_stream_over_udp_sends_neutral_within_the_timeout_and_recover
         assert max(to_steer) <= 1.0
 
 
+def stream_gap(rig: Rig, t0: float, t1: float) -> float:
+    """The longest silence of any input's streams from the SITL, at the relay, in [t0, t1] (s).
+
+    The host is shared: when the SITL itself stalls for about the timeout, FAILSAFE is the
+    right answer, and a test of "no FAILSAFE" has to tell that from a daemon fault.
+    """
+    worst = 0.0
+    for kinds in (("ATTITUDE",), ("GLOBAL_POSITION_INT",), tuple(POSITION)):
+        t = sorted(
+            s.t for k in kinds for s in rig.relay.messages("from_vehicle", k) if t0 <= s.t <= t1
+        )
+        if len(t) > 1:
+            worst = max(worst, float(np.diff(t).max()))
+    return worst
+
+
 def _attitude_shifted(rig: Rig, shift_ms: int) -> Any:
     """The newest genuine ATTITUDE, stamped ``shift_ms`` off."""
     m = rig.relay.messages("from_vehicle", "ATTITUDE")[-1].msg
@@ -123,7 +140,10 @@ def test_stale_and_future_frames_and_a_late_doubled_link_do_not_fail_safe(
             rig.wait_until(t_inj + 1.5)
         t_inj_end = time.monotonic()
         log_after = daemon.log().splitlines()[mark:]
-        assert not [ln for ln in log_after if "FAILSAFE" in ln or "rebooted" in ln], log_after
+        assert not [ln for ln in log_after if "rebooted" in ln], "\n".join(log_after)
+        gap = stream_gap(rig, t0, t_inj_end)
+        if gap < TIMEOUT_S - 0.02 - LATENESS_CAP_S:  # else the SITL stalled: FAILSAFE is right
+            assert not [ln for ln in log_after if "FAILSAFE" in ln], "\n".join(log_after)
         steering = [
             s
             for s in relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE", after=t_inj_end - 3.0)
@@ -137,16 +157,19 @@ def test_stale_and_future_frames_and_a_late_doubled_link_do_not_fail_safe(
         truth = rig.truth(after=t_late + 1.0)
         worst = float(np.abs(truth.y_e).max())
         log_after = daemon.log().splitlines()[mark:]
-        assert not [ln for ln in log_after if "FAILSAFE" in ln], log_after
-        late = relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE", after=t_late + 1.0)
-        assert late and all(is_steering(s.msg) for s in late[: len(late) - 1])
+        gap_late = stream_gap(rig, t_late - 1.0, time.monotonic())
+        if gap_late < TIMEOUT_S - 0.1 - 0.02 - LATENESS_CAP_S:  # the delay ages every sample
+            assert not [ln for ln in log_after if "FAILSAFE" in ln], "\n".join(log_after)
+            late = relay.messages("to_vehicle", "RC_CHANNELS_OVERRIDE", after=t_late + 1.0)
+            assert late and all(is_steering(s.msg) for s in late[: len(late) - 1])
         assert daemon.terminate() == 0
     report = json.loads(report_json.read_text(encoding="utf-8"))
     rejected = report["rejected"]
     print(
         f"\ninjected ATTITUDE -6 s / +4.9 s -> next steering set-point: "
         f"{recovery[0] * 1e3:.1f} / {recovery[1] * 1e3:.1f} ms; rejected {rejected}; "
-        f"max |y_e| with 100 ms delay + duplicates: {worst:.3f} m"
+        f"max |y_e| with 100 ms delay + duplicates: {worst:.3f} m; longest SITL silence "
+        f"{gap:.3f} s, {gap_late:.3f} s while delayed"
     )
     assert report["rejected_total"] >= 1
     assert rejected.get("time jump ATTITUDE", 0) >= 1  # the +4.9 s one
@@ -154,6 +177,7 @@ def test_stale_and_future_frames_and_a_late_doubled_link_do_not_fail_safe(
     # 60 s, before the fix); only the two injected ones are rejected once the vehicle is known
     after_start = {k: v for k, v in rejected.items() if k != "before vehicle heartbeat"}
     assert sum(after_start.values()) <= 2, rejected
-    assert "FAILSAFE" not in " ".join(report["transitions"])
+    if max(gap, gap_late) < TIMEOUT_S - 0.1 - 0.02 - LATENESS_CAP_S:
+        assert "FAILSAFE" not in " ".join(report["transitions"])
     assert max(recovery) <= 0.1
     assert worst < Y_E_BOUND_M
