@@ -23,6 +23,9 @@ implementation. Asserted over every example:
 2. no steering set-point goes out while any input is stale: at each one, every input's age
    from the genuine frames is within the telemetry timeout;
 3. steering resumes within 1 s of simulated time once only genuine frames flow again.
+
+Also here, on the same rig: neutral within the timeout when ticks start late (the fake clock's
+``lateness``), which the relay test over UDP found (issue 11, item 9).
 """
 
 from __future__ import annotations
