@@ -64,6 +64,9 @@ SUPPORTED_MODES: frozenset[int] = frozenset({MANUAL, HOLD, GUIDED})
 UINT16_MAX = 65535
 SEVERITY_WARNING = 4  # MAV_SEVERITY_WARNING
 SEVERITY_INFO = 6  # MAV_SEVERITY_INFO
+# AR_ATTCONTROL_STEER_RATE_P, libraries/AR_Motors/AR_AttitudeControl.cpp: the floor of the
+# derived turn-rate P gain (see default_params)
+ARDUPILOT_STEER_RATE_P = 0.2
 
 # --- parameters --------------------------------------------------------------------------------
 
@@ -154,11 +157,20 @@ def default_params(vessel: VesselModel) -> list[ParamSpec]:
     ``CRUISE_SPEED = 0.5 full_scale_tau_u / d11``. P places the closed-loop pole at 2 rad/s
     (``m11 * 2 / full_scale_tau_u``), I = P / 2 (1/s). Turn-rate loop: FF = d33 /
     full_scale_tau_r per rad/s (exact in steady turns), P places the pole at 4 rad/s
-    (``m33 * 4 / full_scale_tau_r``), I = P.
+    (``m33 * 4 / full_scale_tau_r``) but is never below ArduPilot's own default
+    ``AR_ATTCONTROL_STEER_RATE_P`` = 0.2 (``libraries/AR_Motors/AR_AttitudeControl.cpp``), I = P.
+
+    Why the floor: the pole placement sees the yaw equation alone (m33 r' = tau_r - d33 r) and
+    ignores the Munk moment (m11 - m22) u v of eq. (2). With the sway it drives (steady
+    v = -m11 u r / d22) the yaw damping is d33 - (m22 - m11) m11 u^2 / d22, negative at speed
+    for any hull with m22 > m11. CyberShip II's m33 = 2.8 kg m^2 gives P = 0.028 (11 N m per
+    rad/s): at 2 m/s the hull's -48 N m s overpowers it, the rate loop loses the boat and it
+    spins at ~2.8 rad/s whatever r_d is (issue 14 item 4: guided-rate on Case 2 circled near
+    its start). 0.2 (80 N m per rad/s) holds it up to the paper's 5 m/s, with the integrator.
     """
     cruise_speed = 0.5 * vessel.full_scale_tau_u / vessel.d11
     speed_p = vessel.m11 * 2.0 / vessel.full_scale_tau_u
-    rate_p = vessel.m33 * 4.0 / vessel.full_scale_tau_r
+    rate_p = max(vessel.m33 * 4.0 / vessel.full_scale_tau_r, ARDUPILOT_STEER_RATE_P)
     rate_ff = vessel.d33 / vessel.full_scale_tau_r
     asym = allocation.thrust_asymmetry(vessel)
     return [

@@ -277,6 +277,19 @@ class FakeVehicle:
                         list(self.params).index(name),
                     )
                 )
+        elif mtype == "PARAM_SET":  # answered with the value in force, as ArduPilot does
+            name = str(msg.param_id).rstrip("\x00")
+            if name in self.params:
+                self.params[name] = float(msg.param_value)
+                self.send(
+                    mavlink2.MAVLink_param_value_message(
+                        name.encode("ascii"),
+                        self.params[name],
+                        mavlink2.MAV_PARAM_TYPE_REAL32,
+                        len(self.params),
+                        list(self.params).index(name),
+                    )
+                )
         elif mtype == "COMMAND_LONG":
             cmd = int(msg.command)
             if self.ignore_commands.get(cmd, 0) > 0:  # lost on the way, or the vehicle is busy

@@ -115,3 +115,33 @@ class Requests:
             finally:
                 _forget(self._params, name, fut)
         return None
+
+    async def param_set(
+        self,
+        target: tuple[int, int],
+        name: str,
+        value: float,
+        timeout: float = REQUEST_TIMEOUT_S,
+        retries: int = REQUEST_RETRIES,
+    ) -> float | None:
+        """PARAM_SET one parameter; the value the vehicle echoes in PARAM_VALUE, or None."""
+        loop = asyncio.get_running_loop()
+        for _ in range(retries):
+            fut: asyncio.Future[float] = loop.create_future()
+            self._params.setdefault(name, []).append(fut)
+            self._send(
+                mavlink2.MAVLink_param_set_message(
+                    target[0],
+                    target[1],
+                    name.encode("ascii"),
+                    float(value),
+                    mavlink2.MAV_PARAM_TYPE_REAL32,
+                )
+            )
+            try:
+                return await wait_for(self._clock, fut, timeout)
+            except TimeoutError:
+                continue
+            finally:
+                _forget(self._params, name, fut)
+        return None

@@ -114,11 +114,44 @@ class Session:
             if d.blocker is not None:
                 log.error("refusing to engage: %s", d.blocker)
                 d.statustext("USV refuses: GCS sysid mismatch", mavlink2.MAV_SEVERITY_ERROR)
+            if d.cfg.output == "guided-rate" and d.mission is not None:
+                # beside the rest of the start-up: a vehicle without WP_SPEED delays nothing
+                d.spawn(self.check_guided_speed(max(d.mission.speeds.speeds)), "wp-speed")
         await self.request_rates()
         if first and d.hooks.on_ready is not None and not self._ready_announced:
             self._ready_announced = True
             d.hooks.on_ready()
         d.spawn(self.measure_rates(), "rates")
+
+    async def check_guided_speed(self, top_speed: float) -> None:
+        """Raise WP_SPEED to the mission's top speed when it is lower (guided-rate only).
+
+        Rover clamps a SET_POSITION_TARGET speed to ``get_speed_default()``, WP_SPEED, 2 m/s
+        by default (``Rover/GCS_MAVLink_Rover.cpp`` ``handle_set_position_target_local_ned``;
+        ``Rover/mode.cpp`` ``get_speed_default``): u_d above it is silently cut (issue 14 item
+        4, Case 2 at 5 m/s went at 2). A vehicle that refuses is reported, not blocked.
+        """
+        d = self.d
+        wp_speed = await d.requests.param(d.target, "WP_SPEED")
+        if wp_speed is None or wp_speed >= top_speed - 1e-3:
+            return
+        got = await d.requests.param_set(d.target, "WP_SPEED", top_speed)
+        if got is not None and got >= top_speed - 1e-3:
+            log.warning(
+                "WP_SPEED was %.2f m/s, below the mission's %.2f m/s (GUIDED caps its speed "
+                "there): set to %.2f m/s",
+                wp_speed,
+                top_speed,
+                got,
+            )
+        else:
+            log.warning(
+                "WP_SPEED is %.2f m/s and the vehicle did not take %.2f m/s: GUIDED will go no "
+                "faster than %.2f m/s",
+                wp_speed,
+                top_speed,
+                wp_speed,
+            )
 
     async def download_mission(self) -> None:
         """The vehicle's own mission, over the service's link, bound to the daemon."""
