@@ -56,9 +56,7 @@ def _closed_loop(wp_speed: float, duration_s: float = 60.0) -> list[tuple[float,
         t = k * DT
         vs = VesselState(*world.state)
         step = ctl.step(vs, DT)
-        r_d = clamp_rate(
-            guided_rate_reference(step.law, m.path.eval(step.s), k_g, vs, vessel), 1.0
-        )
+        r_d = clamp_rate(guided_rate_reference(step.law, m.path.eval(step.s), k_g, vs, vessel), 1.0)
         # the cap of sitl/server/commands.py on_position_target (Rover's WP_SPEED clamp)
         ap.guided_turn_rate_and_speed(r_d, min(m.speeds.at(step.s), params["WP_SPEED"]), t)
         me = world.measure()

@@ -59,6 +59,10 @@ class RunSettings:
     report_json: str | None = None  # write the exit report as JSON here
     current_observer: bool = False  # estimate the current and hand it to the law (manual outputs)
     verbose: bool = False  # debug logging
+    # .tlog of every frame both ways; None: a per-run name beside the log (run resolves it)
+    tlog: str | None = None
+    record_tlog: bool = True  # --no-tlog: False
+    shadow: str | None = None  # a second guidance law computed and logged, never sent
     signing: SigningSettings | None = None
 
     @property
@@ -117,6 +121,9 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "report_json": _text,
     "current_observer": _flag,
     "verbose": _flag,
+    "tlog": _text,
+    "record_tlog": _flag,
+    "shadow": _text,
     "no_predict": _flag,  # --no-predict: the same as predict with the opposite value
 }
 SIGNING_KEYS = ("key_file", "timestamp_file", "link_id")

@@ -3,21 +3,25 @@
     usv-companion run --connect URL --mission FILE|vehicle [--vessel NAME|FILE] [--config FILE]
                       [--rate HZ] [--output manual-rc|manual-control|guided-rate]
                       [--sysid N] [--log FILE.csv] [--auto-engage] [--telemetry-timeout S]
+                      [--tlog FILE.tlog | --no-tlog] [--shadow LAW]
 
 Settings come from the defaults, then ``--config``, then the command line
 (:mod:`usv_companion.config`). Logging goes to stderr, one event per line, through a queue and
 a thread so that a slow terminal or journal never stalls the control loop. Under systemd
 (``$NOTIFY_SOCKET``) the service reports READY, STATUS, WATCHDOG and STOPPING
 (:mod:`usv_companion.sdnotify`); with a ``signing:`` section it signs what it sends and drops
-unsigned traffic (:mod:`usv_companion.mavlink.signing`).
+unsigned traffic (:mod:`usv_companion.mavlink.signing`). Every frame both ways goes to a
+``.tlog`` (:mod:`usv_companion.tlog`) unless ``--no-tlog``.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import logging
 import logging.handlers
+import os
 import queue
 import sys
 from typing import Any
@@ -26,9 +30,11 @@ from ..clock import precise_event_loop
 from ..config import RunSettings, load_config_file, merge_settings
 from ..daemon import Daemon, DaemonHooks, State, format_report
 from ..errors import UsvError
+from ..logfiles import default_log_dir, per_run_path, rotate
 from ..mavlink.setpoints import OUTPUT_MODES
 from ..mission.loader import load_mission
 from ..mission.model import Mission
+from ..tlog import TLOG_KEEP, TLOG_PREFIX
 from ..vessel_io import load_vessel
 
 LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
@@ -91,6 +97,25 @@ def register(sub: Any) -> None:
         help="estimate the ocean current from telemetry and the thrust sent, and give the law "
         "the estimate (manual-rc, manual-control)",
     )
+    p.add_argument(
+        "--tlog",
+        metavar="FILE.tlog",
+        help="telemetry log of every MAVLink frame both ways (default: usv-START.tlog beside "
+        "--log, else in $XDG_STATE_HOME/usv-companion; the newest 20 kept)",
+    )
+    p.add_argument(
+        "--no-tlog",
+        dest="record_tlog",
+        action="store_const",
+        const=False,
+        help="write no .tlog",
+    )
+    p.add_argument(
+        "--shadow",
+        metavar="LAW",
+        help="also compute this guidance law's commands on the live telemetry and log them "
+        "(shadow_* columns of --log), never sending them",
+    )
     p.add_argument("-v", "--verbose", action="store_const", const=True, help="debug logging")
     p.set_defaults(func=run)
 
@@ -117,6 +142,9 @@ def settings_from_args(args: argparse.Namespace) -> RunSettings:
             "predict",
             "current_observer",
             "verbose",
+            "tlog",
+            "record_tlog",
+            "shadow",
         )
     }
     return merge_settings(file_values, cli)
@@ -223,8 +251,26 @@ def _add_signing(settings: RunSettings, hooks: DaemonHooks) -> None:
     hooks.on_stopping = on_stopping
 
 
+def resolve_tlog(settings: RunSettings) -> RunSettings:
+    """The .tlog to write: --tlog as given, else a per-run name beside --log (or in the default
+    log directory), older per-run ones rotated away; none with --no-tlog."""
+    if not settings.record_tlog:
+        return dataclasses.replace(settings, tlog=None)
+    if settings.tlog:
+        return settings
+    directory = (
+        os.path.dirname(os.path.abspath(settings.log)) if settings.log else default_log_dir()
+    )
+    try:
+        rotate(directory, TLOG_PREFIX, ".tlog", keep=TLOG_KEEP - 1)
+        path = per_run_path(directory, TLOG_PREFIX, ".tlog")
+    except OSError as exc:
+        raise UsvError(f"cannot create the tlog directory {directory}: {exc.strerror}") from None
+    return dataclasses.replace(settings, tlog=str(path))
+
+
 def run(args: argparse.Namespace) -> int:
-    settings = settings_from_args(args)
+    settings = resolve_tlog(settings_from_args(args))
     # --mission vehicle: the daemon downloads it over its own link (usv_companion.daemon.session)
     mission = None if settings.mission == "vehicle" else load_run_mission(settings)
     # a vehicle mission names no vessel (usv_companion.mission.items.items_to_document)

@@ -62,6 +62,9 @@ def report(d: Daemon) -> dict[str, Any]:
         "link": dict(d.link.stats) if d.link is not None else {},
         "csv_rows": d.csv.rows if d.csv is not None else 0,
         "csv_dropped": d.csv.dropped if d.csv is not None else 0,
+        "tlog": d.tlog.path if d.tlog is not None else None,
+        "tlog_frames": d.tlog.frames if d.tlog is not None else 0,
+        "tlog_dropped": d.tlog.dropped if d.tlog is not None else 0,
         "current_estimate_m_s": (
             [float(v) for v in d.observer_state[2:]] if d.observer_state else None
         ),
@@ -104,6 +107,12 @@ def format_report(r: dict[str, Any]) -> list[str]:
         )
     if r.get("csv_dropped"):
         lines.append(f"run log: {r['csv_rows']} rows, {r['csv_dropped']} dropped (disk too slow)")
+    if r.get("tlog"):
+        lines.append(
+            f"tlog: {r['tlog']} ({r['tlog_frames']} frames"
+            + (f", {r['tlog_dropped']} dropped" if r.get("tlog_dropped") else "")
+            + ")"
+        )
     est = r.get("current_estimate_m_s")
     if est is not None:
         speed = math.hypot(est[0], est[1])

@@ -54,6 +54,7 @@ from ..mavlink.telemetry import Telemetry, VehicleState
 from ..mission.model import Mission
 from ..paths import Path
 from ..predict import InputHistory, predict
+from ..tlog import TlogWriter
 from ..vessel import VesselModel
 from .engagement import Conditions, State, next_state
 from .report import RunStats, format_report, report
@@ -185,6 +186,7 @@ class Daemon:
         self.stop_reason = "stopped"
         self.exit_code = 0
         self.csv: RunLog | None = None
+        self.tlog: TlogWriter | None = None
         self._rx: asyncio.Queue[tuple[MAVMessage, float]] | None = None
         self._tx: asyncio.Queue[tuple[MAVMessage, float | None]] | None = None
         self._stop_event: asyncio.Event | None = None
@@ -269,6 +271,10 @@ class Daemon:
         )
         if self.hooks.configure_link is not None:
             self.hooks.configure_link(self.link)
+        if self.cfg.tlog:
+            self.tlog = TlogWriter(self.cfg.tlog)
+            self.link.recorder = self.tlog.record
+            log.info("tlog: %s", self.cfg.tlog)
         await self.link.open()
         if self.cfg.log:
             self.csv = RunLog(self.cfg.log, OBSERVER_COLUMNS if self.observer else ())
@@ -351,6 +357,8 @@ class Daemon:
             link.close()
         if self.csv is not None:
             self.csv.close()
+        if self.tlog is not None:
+            self.tlog.close()
         report = self.report()
         for line in format_report(report):
             log.info("%s", line)

@@ -26,6 +26,10 @@ a frame from the vehicle; at most ``MAX_UDP_PEERS`` are kept (least recently use
 ``udpin`` mode replies go to the address the vehicle (``target_system``) last sent from, never to
 whoever sent last, so a flood from another address cannot redirect the set-points.
 
+Recording: when :attr:`Link.recorder` is set (the daemon's .tlog, :mod:`usv_companion.tlog`), it
+gets the raw bytes of every frame parsed (BAD_DATA excepted) and of every frame written, in the
+event loop, in the order they crossed the link; it must not block (the tlog queues them).
+
 Signing: :meth:`Link.setup_signing` gives the key to pymavlink's own MAVLink 2 signing on the
 sending side and on every parser (see the signing issue for how keys are loaded).
 """
@@ -186,6 +190,8 @@ class Link:
         self.stats: Counter[str] = Counter()
         self.last_send_time: float | None = None  # clock time just after the last write
         self.last_send_ok = False
+        # raw frame bytes, both directions, for the .tlog; must not block (see the docstring)
+        self.recorder: Callable[[bytes], None] | None = None
         self._setups: list[Callable[[Any, bool], None]] = []
         self._udp_parsers: OrderedDict[Any, Any] = OrderedDict()
         self._stream_parser: Any = None
@@ -420,9 +426,12 @@ class Link:
                 self._udp_parsers.popitem(last=False)
         else:
             self._udp_parsers.move_to_end(addr)
+        rec = self.recorder
         for msg in self._parse(parser, data):
             if msg.get_type() not in ("BAD_DATA",) and not msg.get_type().startswith("UNKNOWN"):
                 self._learn_peer(msg, addr)
+            if rec is not None:
+                self._record_rx(rec, msg)
             self.on_message(msg, t)
         # A UDP datagram carries whole frames; a partial frame left over is garbage.
         if parser.buf_len() > 0:
@@ -448,8 +457,19 @@ class Link:
         parser = self._stream_parser
         if parser is None:
             return
+        rec = self.recorder
         for msg in self._parse(parser, data):
+            if rec is not None:
+                self._record_rx(rec, msg)
             self.on_message(msg, t)
+
+    @staticmethod
+    def _record_rx(rec: Callable[[bytes], None], msg: MAVMessage) -> None:
+        if msg.get_type() == "BAD_DATA":
+            return
+        buf = msg.get_msgbuf()
+        if buf:
+            rec(bytes(buf))
 
     def _parse(self, parser: Any, data: bytes) -> list[MAVMessage]:
         try:
@@ -508,6 +528,8 @@ class Link:
         self.last_send_ok = True
         self.last_send_time = self.clock.now()
         self.stats["tx bytes"] += len(buf)
+        if self.recorder is not None:
+            self.recorder(bytes(buf))
 
     def _tx_clear(self) -> None:
         self._tx_frames.clear()

@@ -1,0 +1,136 @@
+"""Issue 14 item 15: a .tlog of every run, both directions, readable by pymavlink's mavutil.
+
+The unit tests check the record format and the rotation helper; the loopback tests run
+``usv-companion run`` against usv-sitl on 127.0.0.1 and read the file back with
+``mavutil.mavlink_connection``, as MAVExplorer does.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from tests.support.companion import CASE2, companion_rig
+from usv_companion.logfiles import per_run_path, rotate
+from usv_companion.tlog import TlogWriter, stamp
+
+DAEMON_SYSID = 255
+VEHICLE_SYSID = 1
+
+
+def _read(path: Path) -> list:  # type: ignore[type-arg]
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    while True:
+        m = conn.recv_match()
+        if m is None:
+            break
+        if m.get_type() != "BAD_DATA":
+            out.append(m)
+    conn.close()
+    return out
+
+
+def test_record_is_big_endian_microseconds_then_the_frame() -> None:
+    frame = b"\xfd\x09\x00\x00\x01\x01\x01\x00\x00\x00"
+    rec = stamp(1_700_000_000_123_456, frame)
+    assert rec[:8] == struct.pack(">Q", 1_700_000_000_123_456)
+    assert rec[8:] == frame
+
+
+def test_writer_output_reads_back_with_mavutil(tmp_path: Path) -> None:
+    """Frames from two senders, written by the thread, come back in order with their times."""
+    from pymavlink.dialects.v20 import ardupilotmega as m2
+
+    a = m2.MAVLink(None, srcSystem=VEHICLE_SYSID, srcComponent=1)
+    b = m2.MAVLink(None, srcSystem=DAEMON_SYSID, srcComponent=191)
+    w = TlogWriter(str(tmp_path / "x.tlog"))
+    t_before = time.time()
+    for i in range(50):
+        w.record(a.heartbeat_encode(10, 3, 0, i, 4).pack(a))
+        w.record(b.named_value_float_encode(i, b"xte", float(i)).pack(b))
+    w.close()
+    t_after = time.time()
+    msgs = _read(tmp_path / "x.tlog")
+    assert len(msgs) == 100 and w.written == 100 and w.dropped == 0
+    assert [m.get_srcSystem() for m in msgs[:4]] == [1, 255, 1, 255]
+    assert [m.value for m in msgs if m.get_type() == "NAMED_VALUE_FLOAT"] == list(range(50))
+    stamps = [m._timestamp for m in msgs]
+    assert stamps == sorted(stamps)
+    assert t_before - 1e-3 <= stamps[0] and stamps[-1] <= t_after + 1e-3
+
+
+def test_a_full_queue_drops_and_counts(tmp_path: Path) -> None:
+    w = TlogWriter(str(tmp_path / "y.tlog"), max_pending=0)
+    w.record(b"\xfe\x00")
+    w.close()
+    assert w.dropped == 1 and w.frames == 0
+
+
+def test_rotation_keeps_the_newest_per_run_files_only(tmp_path: Path) -> None:
+    mine = tmp_path / "usv-mine.tlog"
+    mine.write_bytes(b"x")  # a name the user chose: never touched
+    made = []
+    for i in range(5):
+        p = per_run_path(tmp_path, "usv", ".tlog", now=1_700_000_000 + i)
+        p.write_bytes(b"y" * 10)
+        os.utime(p, (1_700_000_000 + i, 1_700_000_000 + i))
+        made.append(p)
+    same = per_run_path(tmp_path, "usv", ".tlog", now=1_700_000_004)
+    assert same.name.endswith("-1.tlog")  # the same second: a new name, not an overwrite
+    removed = rotate(tmp_path, "usv", ".tlog", keep=2)
+    assert sorted(removed) == sorted(made[:3])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [mine.name, made[3].name, made[4].name]
+    )
+    assert rotate(tmp_path, "usv", ".tlog", keep=1, max_bytes=5) == [made[3]]
+
+
+@pytest.mark.loopback
+def test_run_writes_a_tlog_beside_the_log_with_both_directions(tmp_path: Path) -> None:
+    """`run --log DIR/run.csv`: DIR/usv-START.tlog holds the vehicle's telemetry and the
+    daemon's heartbeats and set-points, in order, with wall-clock times."""
+    log = tmp_path / "run.csv"
+    t0 = time.time()
+    with companion_rig(CASE2, "--auto-engage", "--log", str(log)) as rig:
+        t_eng = rig.wait_engaged()
+        rig.wait_until(t_eng + 2.0)
+        assert rig.daemon.terminate() == 0
+        out = rig.daemon.stdout()
+    t1 = time.time()
+    tlogs = list(tmp_path.glob("usv-*.tlog"))
+    assert len(tlogs) == 1, list(tmp_path.iterdir())
+    assert f"tlog: {tlogs[0]}" in out
+    msgs = _read(tlogs[0])
+    kinds = {(m.get_srcSystem(), m.get_type()) for m in msgs}
+    assert (VEHICLE_SYSID, "HEARTBEAT") in kinds and (VEHICLE_SYSID, "ATTITUDE") in kinds
+    assert (DAEMON_SYSID, "HEARTBEAT") in kinds
+    assert (DAEMON_SYSID, "RC_CHANNELS_OVERRIDE") in kinds
+    stamps = [m._timestamp for m in msgs]
+    assert stamps == sorted(stamps)
+    assert t0 - 1.0 <= stamps[0] and stamps[-1] <= t1 + 1.0
+    overrides = [m for m in msgs if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert len(overrides) >= 50  # 2 s engaged at 50 Hz, less start-up
+    assert overrides[-1].chan3_raw == 1500  # the final neutral is in the log too
+
+
+@pytest.mark.loopback
+def test_tlog_option_names_the_file_and_no_tlog_writes_none(tmp_path: Path) -> None:
+    chosen = tmp_path / "chosen.tlog"
+    with companion_rig(CASE2, "--tlog", str(chosen), "--log", str(tmp_path / "a.csv")) as rig:
+        rig.daemon.wait_for_line("vehicle: sysid", timeout=20.0)
+        assert rig.daemon.terminate() == 0
+    assert any(m.get_srcSystem() == VEHICLE_SYSID for m in _read(chosen))
+    assert not list(tmp_path.glob("usv-*.tlog"))
+    other = tmp_path / "b"
+    other.mkdir()
+    with companion_rig(CASE2, "--no-tlog", "--log", str(other / "b.csv")) as rig:
+        rig.daemon.wait_for_line("vehicle: sysid", timeout=20.0)
+        assert rig.daemon.terminate() == 0
+        assert "tlog:" not in rig.daemon.stdout()
+    assert not list(other.glob("*.tlog"))

@@ -1,0 +1,93 @@
+"""Telemetry logs (``.tlog``): every MAVLink frame of a run, both directions, as MAVProxy and
+QGroundControl write them.
+
+Format: for each frame, an 8-byte big-endian unsigned time stamp in microseconds since the Unix
+epoch, then the raw frame bytes (MAVLink 1 or 2, signature included), nothing else. pymavlink's
+``mavutil.mavlink_connection("x.tlog")`` reads it back (its ``mavlogfile`` takes the 8 bytes as
+``>Q`` and sets ``msg._timestamp``), and so do MAVExplorer and UAV Log Viewer.
+
+Writing never blocks the event loop: :meth:`TlogWriter.record` stamps the frame and puts it on
+a bounded queue; a thread writes it. When ``max_pending`` frames are waiting (a stalled disk),
+new frames are dropped and counted. Files are named by start time and rotated by
+:mod:`usv_companion.logfiles`.
+"""
+
+from __future__ import annotations
+
+import queue
+import struct
+import threading
+import time
+
+from .errors import UsvError
+
+__all__ = ["TLOG_KEEP", "TLOG_PREFIX", "TlogWriter", "stamp"]
+
+MAX_PENDING = 8192  # frames waiting for the writer (about 30 s of a busy 50 Hz link)
+TLOG_KEEP = 20  # default-named .tlog files kept in their directory (newest)
+TLOG_PREFIX = "usv"  # default names: usv-YYYYmmdd-HHMMSS.tlog (usv_companion.logfiles)
+_STAMP = struct.Struct(">Q")
+
+
+def stamp(t_us: int, frame: bytes) -> bytes:
+    """One tlog record: the big-endian µs time stamp, then the frame."""
+    return _STAMP.pack(t_us & 0xFFFFFFFFFFFFFFFF) + frame
+
+
+class TlogWriter:
+    """A .tlog written by a thread (see the module docstring).
+
+    Parameters
+    ----------
+    path : the file (created or truncated).
+    max_pending : frames allowed to wait before new ones are dropped.
+    """
+
+    def __init__(self, path: str, max_pending: int = MAX_PENDING) -> None:
+        self.path = path
+        self.max_pending = max_pending
+        try:
+            self._file = open(path, "wb")  # noqa: SIM115 - closed by the writer thread
+        except OSError as exc:
+            raise UsvError(f"cannot write the tlog {path}: {exc.strerror}") from None
+        self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+        self.frames = 0  # frames accepted
+        self.written = 0  # frames written (only the writer thread changes it)
+        self.dropped = 0  # frames refused because max_pending were waiting
+        self.bytes = 0
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="tlog", daemon=True)
+        self._thread.start()
+
+    def record(self, frame: bytes) -> None:
+        """Queue one frame, stamped now (wall clock); never blocks."""
+        if self._closed:
+            return
+        if self.frames - self.written >= self.max_pending:
+            self.dropped += 1
+            return
+        self._queue.put(stamp(time.time_ns() // 1000, bytes(frame)))
+        self.frames += 1
+
+    def _run(self) -> None:
+        fh = self._file
+        while True:
+            rec = self._queue.get()
+            if rec is None:
+                break
+            try:
+                fh.write(rec)
+            except OSError:
+                self.dropped += 1
+            self.bytes += len(rec)
+            self.written += 1
+        fh.flush()
+        fh.close()
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Write what is queued (at most ``timeout`` s) and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(None)
+        self._thread.join(timeout)
