@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "usv_companion.mission.cli",
     "usv_companion.commands.run",
     "usv_companion.commands.demo",
+    "usv_companion.commands.replay",
     "usv_companion.commands.install_service",
 )
 
