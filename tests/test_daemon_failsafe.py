@@ -148,7 +148,10 @@ def test_sigterm_sends_a_neutral_set_point_and_exits_cleanly_within_a_second() -
         assert is_steering(overrides[-5].msg) or any(is_steering(s.msg) for s in overrides[-20:])
         # while engaged it graphs its errors for the ground station at 5-10 Hz
         nvf = rig.relay.messages("to_vehicle", "NAMED_VALUE_FLOAT", after=t0 + 0.5)
-        assert {s.msg.name for s in nvf} == {"xte", "ate", "hdg_e"}
+        # and once a second its state and the leg's quality so far (issue 14 item 17)
+        assert {s.msg.name for s in nvf} == {
+            "xte", "ate", "hdg_e", "usv_state", "leg", "leg_rms", "leg_max"
+        }  # fmt: skip
         xte = [s.t for s in nvf if s.msg.name == "xte"]
         rate = (len(xte) - 1) / (xte[-1] - xte[0])
         assert 5.0 <= rate <= 10.5

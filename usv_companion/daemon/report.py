@@ -65,6 +65,7 @@ def report(d: Daemon) -> dict[str, Any]:
         "tlog": d.tlog.path if d.tlog is not None else None,
         "tlog_frames": d.tlog.frames if d.tlog is not None else 0,
         "tlog_dropped": d.tlog.dropped if d.tlog is not None else 0,
+        "legs": [leg.as_dict() for leg in d.legs.done] if d.legs is not None else [],
         "current_estimate_m_s": (
             [float(v) for v in d.observer_state[2:]] if d.observer_state else None
         ),
@@ -113,6 +114,16 @@ def format_report(r: dict[str, Any]) -> list[str]:
             + (f", {r['tlog_dropped']} dropped" if r.get("tlog_dropped") else "")
             + ")"
         )
+    legs = r.get("legs") or []
+    if legs:
+        lines.append("legs (|y_e|):  leg  label                 RMS m   max m  settled s  time s")
+        for g in legs:
+            ts = "never" if g["settle_s"] is None else f"{g['settle_s']:.1f}"
+            lines.append(
+                f"               {g['leg']:>3}  {str(g['label'])[:20]:<20} {g['rms_y_e_m']:7.3f} "
+                f"{g['max_y_e_m']:7.3f} {ts:>10} {g['duration_s']:7.1f}"
+                + ("" if g["complete"] else "  (stopped on it)")
+            )
     est = r.get("current_estimate_m_s")
     if est is not None:
         speed = math.hypot(est[0], est[1])

@@ -48,6 +48,7 @@ from ..controller import Controller, LawOutput, VesselState
 from ..current_observer import CurrentObserver
 from ..errors import LinkError
 from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
+from ..legquality import LegQuality, LegSummary
 from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
 from ..mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
 from ..mavlink.telemetry import Telemetry, VehicleState
@@ -70,6 +71,18 @@ TCP_LINGER_S = 0.25  # a TCP link stays open, reading, this long after the final
 FAULT_HOLD_S = 1.0  # a fault keeps the daemon in FAILSAFE this long before it retries (s)
 RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
+# Live status for a GCS, once a second in every state (issue 14 item 17), as NAMED_VALUE_FLOAT
+# (names <= 10 characters): usv_state (STATE_CODES), and while following leg (1-based),
+# leg_rms / leg_max (|y_e| so far on it, m) and, with --current-observer, cur_n / cur_e (m/s).
+# State changes and each leg's end go out as STATUSTEXT.
+GCS_STATUS_PERIOD_S = 1.0
+STATE_CODES: dict[State, int] = {
+    State.WAITING_LINK: 0,
+    State.READY: 1,
+    State.ENGAGED: 2,
+    State.DONE: 3,
+    State.FAILSAFE: 4,
+}
 # Re-engaging searches the path within this much of the last s: the distance the boat can have
 # gone since the takeover at this speed (twice the fastest mission speed in missions/, the
 # paper's 5 m/s), but never less than the floor (the cross-track error at the takeover, GNSS).
@@ -193,6 +206,8 @@ class Daemon:
         self._tg: asyncio.TaskGroup | None = None
         self._last_s_dot = 0.0
         self._last_status_t = -math.inf
+        self._last_gcs_status_t = -math.inf
+        self.legs: LegQuality | None = None
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
         self._fault: tuple[str, float] | None = None  # (reason, until) of the last fault
@@ -212,6 +227,10 @@ class Daemon:
             mission.gains,
             mission.speeds.at,
             mission.s0,
+        )
+        self.legs = LegQuality(
+            [leg.s_start for leg in mission.legs],
+            [leg.label or f"{i + 1} {leg.kind}" for i, leg in enumerate(mission.legs)],
         )
         self.k_g = self.cfg.guided_heading_gain or guided_heading_gain(
             mission.gains.k2, mission.gains.k3
@@ -359,6 +378,8 @@ class Daemon:
             self.csv.close()
         if self.tlog is not None:
             self.tlog.close()
+        if self.legs is not None:
+            self.legs.finish(complete=False)
         report = self.report()
         for line in format_report(report):
             log.info("%s", line)
@@ -506,6 +527,9 @@ class Daemon:
         new, reason = next_state(self.state, self.conditions(now))
         if new is not self.state:
             self._transition(new, reason, now)
+        if now - self._last_gcs_status_t >= GCS_STATUS_PERIOD_S - 1e-6:
+            self._last_gcs_status_t = now
+            self._gcs_status()
         enc = self.encoder
         if enc is None:
             return
@@ -523,6 +547,35 @@ class Daemon:
             and self._steerable()
         ):
             self._send_setpoint(enc.neutral(self.boot_ms()), tick)
+
+    def _gcs_status(self) -> None:
+        """The once-a-second NAMED_VALUE_FLOATs (see GCS_STATUS_PERIOD_S)."""
+        values: list[tuple[str, float]] = [("usv_state", float(STATE_CODES[self.state]))]
+        legs = self.legs
+        if self.state is State.ENGAGED and legs is not None and legs.current is not None:
+            values.append(("leg", float(legs.current + 1)))
+            run = legs.running()
+            if run is not None:
+                values += [("leg_rms", run[0]), ("leg_max", run[1])]
+        if self.observer is not None and self.observer_state:
+            values += [("cur_n", self.observer_state[2]), ("cur_e", self.observer_state[3])]
+        boot = self.boot_ms()
+        for name, value in values:
+            self.queue_message(
+                mavlink2.MAVLink_named_value_float_message(boot, name.encode("ascii"), value)
+            )
+
+    def _leg_ended(self, summary: LegSummary) -> None:
+        log.info(
+            "leg %d (%s) %s: |y_e| RMS %.3f m, max %.3f m, settled %s",
+            summary.index + 1,
+            summary.label,
+            "done" if summary.complete else "stopped",
+            summary.rms_y_e_m,
+            summary.max_y_e_m,
+            "never" if summary.settle_s is None else f"after {summary.settle_s:.1f} s",
+        )
+        self.statustext(summary.statustext())
 
     def _steerable(self) -> bool:
         st = self.telemetry.status
@@ -649,6 +702,9 @@ class Daemon:
         self._last_s_dot = float(law.s_dot)
         path = mission.path
         if step.done and mission.end != "loop":
+            last = self.legs.finish(complete=True) if self.legs is not None else None
+            if last is not None:
+                self._leg_ended(last)
             self.mission_done = True
             self._transition(State.DONE, "end of mission", now)
             if mission.end != "hold":
@@ -657,6 +713,9 @@ class Daemon:
         looping = mission.end == "loop" and not path.closed
         if looping and ctl.s is not None and ctl.s >= path.length:
             ctl.s -= path.length
+        if self.legs is not None:
+            for ended in self.legs.update(now, step.s, float(law.y_e)):
+                self._leg_ended(ended)
         u_d = mission.speeds.at(step.s)
         r_d = 0.0
         if not enc.spec.knows_tau:
