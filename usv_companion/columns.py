@@ -3,7 +3,8 @@
 ``simulate --log``, the daemon's ``--log`` run log and the demo's merged log all write
 :data:`LOG_COLUMNS` first (SI units: m, rad, m/s, rad/s, N, N m; ``t`` in s from the start or
 from ENGAGED); the daemon adds :data:`DAEMON_COLUMNS`, and :data:`OBSERVER_COLUMNS` with
-``--current-observer``. :func:`usv_companion.plot.plot_run` reads them by name.
+``--current-observer``, and :data:`SHADOW_COLUMNS` with ``--shadow LAW``.
+:func:`usv_companion.plot.plot_run` reads them by name.
 """
 
 from __future__ import annotations
@@ -37,3 +38,12 @@ DAEMON_COLUMNS: tuple[str, ...] = (
     "telemetry_age",  # age of the state the law used, at the tick (s)
 )
 OBSERVER_COLUMNS: tuple[str, ...] = ("current_n_hat", "current_e_hat")  # m/s
+# run --shadow LAW: the second law's s (m), y_e (m), tau_u (N), tau_r (N m) and, in guided-rate,
+# r_d (rad/s; NaN in the manual outputs), computed on the same state and never sent
+SHADOW_COLUMNS: tuple[str, ...] = (
+    "shadow_s",
+    "shadow_y_e",
+    "shadow_tau_u",
+    "shadow_tau_r",
+    "shadow_r_d",
+)

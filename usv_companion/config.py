@@ -18,6 +18,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from .errors import ConfigError
+from .guidance import GUIDANCE_LAWS
 from .mavlink.setpoints import OUTPUT_MODES
 from .mission.readers import Reader
 from .yamlsrc import Map, Node, Scalar, did_you_mean, load_located_file, unknown_keys
@@ -123,7 +124,7 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "verbose": _flag,
     "tlog": _text,
     "record_tlog": _flag,
-    "shadow": _text,
+    "shadow": _choice(GUIDANCE_LAWS),
     "no_predict": _flag,  # --no-predict: the same as predict with the opposite value
 }
 SIGNING_KEYS = ("key_file", "timestamp_file", "link_id")

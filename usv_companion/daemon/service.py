@@ -43,10 +43,11 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..clock import Clock, MonotonicClock, Tick, Ticker
-from ..columns import OBSERVER_COLUMNS
+from ..columns import OBSERVER_COLUMNS, SHADOW_COLUMNS
 from ..controller import Controller, LawOutput, VesselState
 from ..current_observer import CurrentObserver
 from ..errors import LinkError
+from ..guidance import make_guidance
 from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
 from ..legquality import LegQuality, LegSummary
 from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
@@ -208,6 +209,8 @@ class Daemon:
         self._last_status_t = -math.inf
         self._last_gcs_status_t = -math.inf
         self.legs: LegQuality | None = None
+        self.shadow: Controller | None = None  # --shadow LAW: computed and logged, never sent
+        self._shadow_s_dot = 0.0
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
         self._fault: tuple[str, float] | None = None  # (reason, until) of the last fault
@@ -228,6 +231,15 @@ class Daemon:
             mission.speeds.at,
             mission.s0,
         )
+        if self.cfg.shadow:
+            self.shadow = Controller(
+                self.vessel,
+                mission.path,
+                make_guidance(self.cfg.shadow, mission.guidance),
+                mission.gains,
+                mission.speeds.at,
+                mission.s0,
+            )
         self.legs = LegQuality(
             [leg.s_start for leg in mission.legs],
             [leg.label or f"{i + 1} {leg.kind}" for i, leg in enumerate(mission.legs)],
@@ -295,8 +307,12 @@ class Daemon:
             self.link.recorder = self.tlog.record
             log.info("tlog: %s", self.cfg.tlog)
         await self.link.open()
+        shadow = bool(self.cfg.shadow)
         if self.cfg.log:
-            self.csv = RunLog(self.cfg.log, OBSERVER_COLUMNS if self.observer else ())
+            self.csv = RunLog(
+                self.cfg.log,
+                (*(OBSERVER_COLUMNS if self.observer else ()), *(SHADOW_COLUMNS if shadow else ())),
+            )
         log.info(
             "usv-companion run: mission %s, vessel %s, output %s at %g Hz, sysid %d, "
             "telemetry timeout %g s",
@@ -618,6 +634,8 @@ class Daemon:
         if self.engaged_once and st is not None:
             # re-engaging after a takeover: pick the path up where the boat is now
             ctl.s = self._reengage_s(mission.path, ctl.s, st.state.x, st.state.y, now)
+            if self.shadow is not None:
+                self.shadow.s = ctl.s
         self.engaged_once = True
         if self.observer is not None and st is not None:
             # the velocity prediction restarts from the measurement; a current learnt before a
@@ -701,6 +719,7 @@ class Daemon:
             return
         self._last_s_dot = float(law.s_dot)
         path = mission.path
+        shadow_row = self._shadow_step(x, tick, path) if self.shadow is not None else ()
         if step.done and mission.end != "loop":
             last = self.legs.finish(complete=True) if self.legs is not None else None
             if last is not None:
@@ -765,8 +784,40 @@ class Daemon:
                     time.time(),
                     now - vs.t,
                     *(self._estimate_columns(obs) if self.observer is not None else ()),
+                    *shadow_row,
                 )
             )
+
+    def _shadow_step(self, x: VesselState, tick: Tick, path: Path) -> tuple[float, ...]:
+        """One step of the --shadow law on the state the main law saw: SHADOW_COLUMNS' values.
+
+        Nothing of it is sent. A law that fails (non-finite or an arithmetic error) gives NaN
+        for this tick and its s is held, as the main law's would be.
+        """
+        sh = self.shadow
+        assert sh is not None
+        nan = math.nan
+        s_before, z_before = sh.s, sh.z
+        if tick.skipped and sh.s is not None:
+            sh.s += self._shadow_s_dot * tick.skipped * self.period
+        try:
+            step = sh.step(x, self.period)
+        except (ArithmeticError, ValueError):
+            sh.s, sh.z = s_before, z_before
+            return (nan,) * len(SHADOW_COLUMNS)
+        law = step.law
+        if _first_non_finite(law) is not None:
+            sh.s, sh.z = s_before, z_before
+            return (nan,) * len(SHADOW_COLUMNS)
+        self._shadow_s_dot = float(law.s_dot)
+        looping = self.mission is not None and self.mission.end == "loop" and not path.closed
+        if looping and sh.s is not None and sh.s >= path.length:
+            sh.s -= path.length
+        r_d = nan
+        if self.encoder is not None and not self.encoder.spec.knows_tau:
+            r_ref = guided_rate_reference(law, path.eval(step.s), self.k_g, x, self.vessel)
+            r_d = clamp_rate(r_ref, self.cfg.guided_max_yaw_rate)
+        return (step.s, law.y_e, law.tau_u, law.tau_r, r_d)
 
     @staticmethod
     def _estimate_columns(obs: tuple[float, ...]) -> tuple[float, float]:
