@@ -13,11 +13,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sitl import environment as env
 from sitl.autopilot import GUIDED, Autopilot, NavInput, ParamStore, default_params
 from sitl.plant import Plant
+from tests.support.companion import companion_rig
 from tests.support.fake_rig import FakeRig, run_fake
 from usv_companion.controller import Controller
 from usv_companion.guidance.guided_rate import (
@@ -116,3 +118,27 @@ def test_daemon_leaves_wp_speed_alone_in_manual_rc() -> None:
         assert rig.vehicle.params["WP_SPEED"] == 2.0
 
     run_fake(CASE2, scenario, output="manual-rc")
+
+
+@pytest.mark.loopback
+@pytest.mark.slow
+def test_daemon_in_guided_rate_converges_on_case2_against_usv_sitl() -> None:
+    """The real thing: usv-companion run --output guided-rate against usv-sitl on 127.0.0.1.
+
+    From the SITL's own telemetry (the relay's copy): |y_e| < 0.5 m from 20 s after the first
+    set-point, the ground speed near the asked 5 m/s (WP_SPEED raised by the daemon), and the
+    boat far along the line instead of circling near its start.
+    """
+    with companion_rig(CASE2, "--auto-engage", "--output", "guided-rate") as rig:
+        t0 = rig.wait_engaged()
+        rig.wait_until(t0 + SETTLE_S + 5.0)
+        rig.daemon.wait_for_line("WP_SPEED was 2.00 m/s", timeout=5.0)
+        truth = rig.truth(after=t0)
+        gpi = rig.relay.messages("from_vehicle", "GLOBAL_POSITION_INT", after=t0 + SETTLE_S)
+        assert rig.daemon.terminate() == 0
+    late = truth.t - t0 >= SETTLE_S
+    assert late.sum() > 50
+    assert float(np.abs(truth.y_e[late]).max()) < Y_E_BOUND_M
+    speeds = [math.hypot(s.msg.vx, s.msg.vy) / 100.0 for s in gpi]
+    assert min(speeds) > 4.5
+    assert math.hypot(truth.x[-1], truth.y[-1]) > 100.0  # went down the line

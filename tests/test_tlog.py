@@ -134,3 +134,31 @@ def test_tlog_option_names_the_file_and_no_tlog_writes_none(tmp_path: Path) -> N
         assert rig.daemon.terminate() == 0
         assert "tlog:" not in rig.daemon.stdout()
     assert not list(other.glob("*.tlog"))
+
+
+def test_without_log_the_tlog_goes_to_the_state_dir_and_old_ones_rotate(tmp_path: Path) -> None:
+    """No --log: $XDG_STATE_HOME/usv-companion/usv-START.tlog; the newest 20 are kept."""
+    from tests.support.daemon_proc import run_daemon
+    from usv_companion.tlog import TLOG_KEEP
+
+    state = tmp_path / "state"
+    d = state / "usv-companion"
+    d.mkdir(parents=True)
+    old = []
+    for i in range(TLOG_KEEP + 5):
+        p = per_run_path(d, "usv", ".tlog", now=1_600_000_000 + 60 * i)
+        p.write_bytes(b"")
+        os.utime(p, (1_600_000_000 + 60 * i,) * 2)
+        old.append(p)
+    with run_daemon(
+        "--connect", "udpin:127.0.0.1:0", "--mission", str(CASE2),
+        env_extra={"XDG_STATE_HOME": str(state)},
+    ) as daemon:  # fmt: skip
+        _, line = daemon.wait_for_line("tlog: ", timeout=15.0)
+        daemon.wait_for_line("link: local address", timeout=15.0)
+        assert daemon.terminate() == 0
+    new = Path(line.split("tlog: ", 1)[1].strip())
+    assert new.parent == d and new.exists() and new not in old
+    left = sorted(d.glob("usv-*.tlog"))
+    assert len(left) == TLOG_KEEP
+    assert set(left) == {new, *old[-(TLOG_KEEP - 1) :]}
