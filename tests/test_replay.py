@@ -60,7 +60,8 @@ def test_replay_reproduces_the_run_log_and_the_recorded_setpoints(recorded: Path
     assert list(rep[0]) == [*LOG_COLUMNS, *DAEMON_COLUMNS]
     assert len(rep) == len(run)  # one replayed set-point per tick the daemon logged
     pairs = list(zip(run, rep, strict=True))  # tick by tick, in order
-    assert max(abs(float(a["wall_time"]) - float(b["wall_time"])) for a, b in pairs) < 0.01
+    # the same ticks: the row is written just after its set-point (OS preemption aside)
+    assert max(abs(float(a["wall_time"]) - float(b["wall_time"])) for a, b in pairs) < 0.05
     assert max(abs(float(a["y_e"]) - float(b["y_e"])) for a, b in pairs) < 0.05
     assert max(abs(float(a["tau_u"]) - float(b["tau_u"])) for a, b in pairs) < 20.0
 

@@ -17,7 +17,6 @@ import os
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -90,9 +89,6 @@ def run_daemon(*args: str, env_extra: dict[str, str] | None = None) -> Iterator[
     env["PYTHONUNBUFFERED"] = "1"
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
     env.pop("NOTIFY_SOCKET", None)
-    # the default .tlog directory ($XDG_STATE_HOME/usv-companion) of a test is its own
-    state_home = tempfile.TemporaryDirectory(prefix="usv-test-state-")
-    env["XDG_STATE_HOME"] = state_home.name
     env.update(env_extra or {})
     proc = subprocess.Popen(
         [sys.executable, "-m", "usv_companion.cli", "run", *args],
@@ -127,4 +123,3 @@ def run_daemon(*args: str, env_extra: dict[str, str] | None = None) -> Iterator[
             for s in (proc.stdout, proc.stderr):
                 if s is not None:
                     s.close()
-            state_home.cleanup()
