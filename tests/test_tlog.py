@@ -163,3 +163,15 @@ def test_without_log_the_tlog_goes_to_the_state_dir_and_old_ones_rotate(tmp_path
     left = sorted(d.glob("usv-*.tlog"))
     assert len(left) == TLOG_KEEP
     assert set(left) == {new, *old[-(TLOG_KEEP - 1) :]}
+
+
+def test_config_file_keys_follow_the_options(tmp_path: Path) -> None:
+    """`tlog: FILE` is --tlog FILE and `no_tlog: true` is --no-tlog (key = option, '-' as '_')."""
+    from usv_companion.config import load_config_file, merge_settings
+
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("connect: udpin:127.0.0.1:0\nmission: m.yaml\nno_tlog: true\n")
+    assert merge_settings(load_config_file(str(cfg)), {}).record_tlog is False
+    cfg.write_text("connect: udpin:127.0.0.1:0\nmission: m.yaml\ntlog: /tmp/x.tlog\n")
+    s = merge_settings(load_config_file(str(cfg)), {})
+    assert s.tlog == "/tmp/x.tlog" and s.record_tlog is True

@@ -62,7 +62,7 @@ class RunSettings:
     verbose: bool = False  # debug logging
     # .tlog of every frame both ways; None: a per-run name beside the log (run resolves it)
     tlog: str | None = None
-    record_tlog: bool = True  # --no-tlog: False
+    record_tlog: bool = True  # --no-tlog (file key no_tlog: true): False
     shadow: str | None = None  # a second guidance law computed and logged, never sent
     signing: SigningSettings | None = None
 
@@ -123,7 +123,7 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "current_observer": _flag,
     "verbose": _flag,
     "tlog": _text,
-    "record_tlog": _flag,
+    "no_tlog": _flag,  # --no-tlog: record_tlog false
     "shadow": _choice(GUIDANCE_LAWS),
     "no_predict": _flag,  # --no-predict: the same as predict with the opposite value
 }
@@ -207,6 +207,9 @@ def load_config_file(path: str) -> dict[str, Any]:
             raise reader.fail(value_node, f"{key} {problem}")
         if key == "no_predict":  # the file key of --no-predict; --predict's is predict
             out["predict"] = not value
+            continue
+        if key == "no_tlog":  # the file key of --no-tlog
+            out["record_tlog"] = not value
             continue
         out[key] = _coerce(key, value)
     return out
