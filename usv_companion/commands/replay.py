@@ -24,15 +24,17 @@ recorded one at the same instant (the tick's stamp in the log), field by field (
 PWM; MANUAL_CONTROL: y/z; guided: vx and yaw_rate). The difference is reported as max and RMS,
 in the field's unit and in percent of its half range (500 us of PWM, 1000 axis units, the
 mission's top speed, the ``guided_max_yaw_rate`` of 1 rad/s). The exit code is 1 when any
-field's RMS difference exceeds ``--tolerance`` (default 1 %) or its max exceeds
-``--max-tolerance`` (default 10 %), 0 otherwise, 2 on an unreadable log or mission.
+field's RMS difference exceeds ``--tolerance`` (default 2.5 %) or its max exceeds
+``--max-tolerance`` (default 30 %), 0 otherwise, 2 on an unreadable log or mission.
 
-Why those: the same version replaying its own log (Case 2, manual-rc, three runs) agrees to an
-RMS of 0.06-0.47 % and a max of 0.6-4.8 % (up to 24 us of PWM, in the first 0.3 s after
-engagement where tau_r is steepest), not exactly: a frame stamped just before a tick may reach
-the daemon's receive task only after it (the replay cannot see that race), the tick's own start
-jitters by a few ms during start-up, and PWM is rounded to 1 us. A changed gain or law shows as
-tens of % in both.
+Why those (measured on Case 2, manual-rc, 6 s after engagement): the same version replaying its
+own log agrees to an RMS of 0.06-0.47 % and a max of 0.6-4.8 % on an idle machine, and to an
+RMS of 1.33 % and a max of 18.6 % (93 us of PWM) with the machine loaded (load average 7 on 2
+cores). Not exactly, because a frame that arrived just before a tick may reach the daemon's
+receive task only after it (the replay cannot see that race, and under load it hits more
+ticks); the differences sit in the first 0.8 s after engagement, where the paper's gains make
+tau_r steepest. A changed law shows above that: k1 = 3 instead of 10 gives an RMS of 5.9 %
+(ch3) on the same log. A change smaller than about 2.5 % RMS is not caught.
 Not replayed: takeovers and re-engagement, the current observer.
 """
 
@@ -75,8 +77,8 @@ FIELDS: dict[str, tuple[tuple[str, str, float | None], ...]] = {
     "manual-control": (("y", "", 1000.0), ("z", "", 1000.0)),
     "guided-rate": (("vx", "m/s", None), ("yaw_rate", "rad/s", 1.0)),
 }
-DEFAULT_TOLERANCE_PCT = 1.0  # RMS, % of half range
-DEFAULT_MAX_TOLERANCE_PCT = 10.0  # max, % of half range
+DEFAULT_TOLERANCE_PCT = 2.5  # RMS, % of half range
+DEFAULT_MAX_TOLERANCE_PCT = 30.0  # max, % of half range
 DEFAULT_RATE_HZ = 50.0
 SETTLE_BOUND_M = 0.1  # |y_e| band of the settle time (m), as the demo's
 
@@ -121,14 +123,14 @@ def register(sub: Any) -> None:
         type=float,
         default=DEFAULT_TOLERANCE_PCT,
         metavar="PCT",
-        help="largest accepted RMS difference, %% of each field's half range (default 1)",
+        help="largest accepted RMS difference, %% of each field's half range (default 2.5)",
     )
     p.add_argument(
         "--max-tolerance",
         type=float,
         default=DEFAULT_MAX_TOLERANCE_PCT,
         metavar="PCT",
-        help="largest accepted single difference, %% of half range (default 10)",
+        help="largest accepted single difference, %% of half range (default 30)",
     )
     p.add_argument("--sysid", type=int, help="the vehicle's sysid (default: first autopilot)")
     p.set_defaults(func=main)

@@ -306,7 +306,12 @@ class Daemon:
             self.tlog = TlogWriter(self.cfg.tlog)
             self.link.recorder = self.tlog.record
             log.info("tlog: %s", self.cfg.tlog)
-        await self.link.open()
+        try:
+            await self.link.open()
+        except LinkError:
+            if self.tlog is not None:
+                self.tlog.close()
+            raise
         shadow = bool(self.cfg.shadow)
         if self.cfg.log:
             self.csv = RunLog(
