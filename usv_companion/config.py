@@ -18,6 +18,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from .errors import ConfigError
+from .guidance import GUIDANCE_LAWS
 from .mavlink.setpoints import OUTPUT_MODES
 from .mission.readers import Reader
 from .yamlsrc import Map, Node, Scalar, did_you_mean, load_located_file, unknown_keys
@@ -61,6 +62,10 @@ class RunSettings:
     report_json: str | None = None  # write the exit report as JSON here
     current_observer: bool = False  # estimate the current and hand it to the law (manual outputs)
     verbose: bool = False  # debug logging
+    # .tlog of every frame both ways; None: a per-run name beside the log (run resolves it)
+    tlog: str | None = None
+    record_tlog: bool = True  # --no-tlog (file key no_tlog: true): False
+    shadow: str | None = None  # a second guidance law computed and logged, never sent
     signing: SigningSettings | None = None
 
     @property
@@ -121,6 +126,9 @@ CHECKS: dict[str, Callable[[Any], str | None]] = {
     "report_json": _text,
     "current_observer": _flag,
     "verbose": _flag,
+    "tlog": _text,
+    "no_tlog": _flag,  # --no-tlog: record_tlog false
+    "shadow": _choice(GUIDANCE_LAWS),
     "no_predict": _flag,  # --no-predict: the same as predict with the opposite value
 }
 SIGNING_KEYS = ("key_file", "timestamp_file", "link_id")
@@ -203,6 +211,9 @@ def load_config_file(path: str) -> dict[str, Any]:
             raise reader.fail(value_node, f"{key} {problem}")
         if key == "no_predict":  # the file key of --no-predict; --predict's is predict
             out["predict"] = not value
+            continue
+        if key == "no_tlog":  # the file key of --no-tlog
+            out["record_tlog"] = not value
             continue
         out[key] = _coerce(key, value)
     return out

@@ -43,17 +43,20 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..clock import Clock, MonotonicClock, Tick, Ticker
-from ..columns import OBSERVER_COLUMNS
+from ..columns import OBSERVER_COLUMNS, SHADOW_COLUMNS
 from ..controller import Controller, LawOutput, VesselState
 from ..current_observer import CurrentObserver
 from ..errors import LinkError, UsvError
+from ..guidance import make_guidance
 from ..guidance.guided_rate import clamp_rate, guided_heading_gain, guided_rate_reference
+from ..legquality import LegQuality, LegSummary
 from ..mavlink.link import Endpoint, Link, MAVMessage, mavlink2, parse_endpoint
 from ..mavlink.setpoints import Setpoint, SetpointEncoder, mode_name
 from ..mavlink.telemetry import Telemetry, VehicleState
 from ..mission.model import Mission
 from ..paths import Path
 from ..predict import InputHistory, predict
+from ..tlog import TlogWriter
 from ..vessel import VesselModel
 from .engagement import Conditions, State, next_state
 from .report import RunStats, report
@@ -78,6 +81,18 @@ RX_QUEUE_MAX = 4096  # parsed messages waiting for the receive task
 STATUSTEXT_MAX = 50  # characters in one STATUSTEXT
 WAIT_STATUS_PERIOD_S = 5.0  # while not engaged, a log line says what the daemon waits for (s)
 WAIT_STATUS_FIRST_S = 2.0  # the first such line, this long after the start (s)
+# Live status for a GCS, once a second in every state (issue 14 item 17), as NAMED_VALUE_FLOAT
+# (names <= 10 characters): usv_state (STATE_CODES), and while following leg (1-based),
+# leg_rms / leg_max (|y_e| so far on it, m) and, with --current-observer, cur_n / cur_e (m/s).
+# State changes and each leg's end go out as STATUSTEXT.
+GCS_STATUS_PERIOD_S = 1.0
+STATE_CODES: dict[State, int] = {
+    State.WAITING_LINK: 0,
+    State.READY: 1,
+    State.ENGAGED: 2,
+    State.DONE: 3,
+    State.FAILSAFE: 4,
+}
 # Re-engaging searches the path within this much of the last s: the distance the boat can have
 # gone since the takeover at this speed (twice the fastest mission speed in missions/, the
 # paper's 5 m/s), but never less than the floor (the cross-track error at the takeover, GNSS).
@@ -194,12 +209,17 @@ class Daemon:
         self.stop_reason = "stopped"
         self.exit_code = 0
         self.csv: RunLog | None = None
+        self.tlog: TlogWriter | None = None
         self._rx: asyncio.Queue[tuple[MAVMessage, float]] | None = None
         self._tx: asyncio.Queue[tuple[MAVMessage, float | None]] | None = None
         self._stop_event: asyncio.Event | None = None
         self._tg: asyncio.TaskGroup | None = None
         self._last_s_dot = 0.0
         self._last_status_t = -math.inf
+        self._last_gcs_status_t = -math.inf
+        self.legs: LegQuality | None = None
+        self.shadow: Controller | None = None  # --shadow LAW: computed and logged, never sent
+        self._shadow_s_dot = 0.0
         self._status_period = 1.0 / settings.status_rate
         self._release_pending = False
         self._fault: tuple[str, float] | None = None  # (reason, until) of the last fault
@@ -224,6 +244,19 @@ class Daemon:
             mission.gains,
             mission.speeds.at,
             mission.s0,
+        )
+        if self.cfg.shadow:
+            self.shadow = Controller(
+                self.vessel,
+                mission.path,
+                make_guidance(self.cfg.shadow, mission.guidance),
+                mission.gains,
+                mission.speeds.at,
+                mission.s0,
+            )
+        self.legs = LegQuality(
+            [leg.s_start for leg in mission.legs],
+            [leg.label or f"{i + 1} {leg.kind}" for i, leg in enumerate(mission.legs)],
         )
         self.k_g = self.cfg.guided_heading_gain or guided_heading_gain(
             mission.gains.k2, mission.gains.k3
@@ -284,12 +317,22 @@ class Daemon:
         )
         if self.hooks.configure_link is not None:
             self.hooks.configure_link(self.link)
-        await self.link.open()
+        if self.cfg.tlog:
+            self.tlog = TlogWriter(self.cfg.tlog)
+            self.link.recorder = self.tlog.record
+            log.info("tlog: %s", self.cfg.tlog)
+        try:
+            await self.link.open()
+        except LinkError:
+            if self.tlog is not None:
+                self.tlog.close()
+            raise
+        shadow = bool(self.cfg.shadow)
         if self.cfg.log:
             self.csv = open_run_log(
                 self.cfg.log,
                 time.time(),
-                OBSERVER_COLUMNS if self.observer else (),
+                (*(OBSERVER_COLUMNS if self.observer else ()), *(SHADOW_COLUMNS if shadow else ())),
                 keep=self.cfg.log_keep,
                 max_mb=self.cfg.log_max_mb,
             )
@@ -380,6 +423,10 @@ class Daemon:
             self.csv.close()
         for whole in self._vehicle_text.flush():
             self._say_vehicle_text(whole.text, whole.complete)
+        if self.tlog is not None:
+            self.tlog.close()
+        if self.legs is not None:
+            self.legs.finish(complete=False)
         # The exit report is the command's output, on stdout (``run`` prints it, once): not
         # also logged here, as under systemd stdout and stderr both reach the journal.
         report = self.report()
@@ -604,6 +651,9 @@ class Daemon:
         if new is not self.state:
             self._transition(new, reason, now)
         self._status_line(now)
+        if now - self._last_gcs_status_t >= GCS_STATUS_PERIOD_S - 1e-6:
+            self._last_gcs_status_t = now
+            self._gcs_status()
         enc = self.encoder
         if enc is None:
             return
@@ -621,6 +671,35 @@ class Daemon:
             and self._steerable()
         ):
             self._send_setpoint(enc.neutral(self.boot_ms()), tick)
+
+    def _gcs_status(self) -> None:
+        """The once-a-second NAMED_VALUE_FLOATs (see GCS_STATUS_PERIOD_S)."""
+        values: list[tuple[str, float]] = [("usv_state", float(STATE_CODES[self.state]))]
+        legs = self.legs
+        if self.state is State.ENGAGED and legs is not None and legs.current is not None:
+            values.append(("leg", float(legs.current + 1)))
+            run = legs.running()
+            if run is not None:
+                values += [("leg_rms", run[0]), ("leg_max", run[1])]
+        if self.observer is not None and self.observer_state:
+            values += [("cur_n", self.observer_state[2]), ("cur_e", self.observer_state[3])]
+        boot = self.boot_ms()
+        for name, value in values:
+            self.queue_message(
+                mavlink2.MAVLink_named_value_float_message(boot, name.encode("ascii"), value)
+            )
+
+    def _leg_ended(self, summary: LegSummary) -> None:
+        log.info(
+            "leg %d (%s) %s: |y_e| RMS %.3f m, max %.3f m, settled %s",
+            summary.index + 1,
+            summary.label,
+            "done" if summary.complete else "stopped",
+            summary.rms_y_e_m,
+            summary.max_y_e_m,
+            "never" if summary.settle_s is None else f"after {summary.settle_s:.1f} s",
+        )
+        self.statustext(summary.statustext())
 
     def _steerable(self) -> bool:
         st = self.telemetry.status
@@ -663,6 +742,8 @@ class Daemon:
         if self.engaged_once and st is not None:
             # re-engaging after a takeover: pick the path up where the boat is now
             ctl.s = self._reengage_s(mission.path, ctl.s, st.state.x, st.state.y, now)
+            if self.shadow is not None:
+                self.shadow.s = ctl.s
         self.engaged_once = True
         if self.observer is not None and st is not None:
             # the velocity prediction restarts from the measurement; a current learnt before a
@@ -747,7 +828,11 @@ class Daemon:
             return
         self._last_s_dot = float(law.s_dot)
         path = mission.path
+        shadow_row = self._shadow_step(x, tick, path) if self.shadow is not None else ()
         if step.done and mission.end != "loop":
+            last = self.legs.finish(complete=True) if self.legs is not None else None
+            if last is not None:
+                self._leg_ended(last)
             self.mission_done = True
             self._transition(State.DONE, "end of mission", now)
             if mission.end != "hold":
@@ -756,6 +841,9 @@ class Daemon:
         looping = mission.end == "loop" and not path.closed
         if looping and ctl.s is not None and ctl.s >= path.length:
             ctl.s -= path.length
+        if self.legs is not None:
+            for ended in self.legs.update(now, step.s, float(law.y_e)):
+                self._leg_ended(ended)
         u_d = mission.speeds.at(step.s)
         r_d = 0.0
         if not enc.spec.knows_tau:
@@ -805,8 +893,40 @@ class Daemon:
                     time.time(),
                     now - vs.t,
                     *(self._estimate_columns(obs) if self.observer is not None else ()),
+                    *shadow_row,
                 )
             )
+
+    def _shadow_step(self, x: VesselState, tick: Tick, path: Path) -> tuple[float, ...]:
+        """One step of the --shadow law on the state the main law saw: SHADOW_COLUMNS' values.
+
+        Nothing of it is sent. A law that fails (non-finite or an arithmetic error) gives NaN
+        for this tick and its s is held, as the main law's would be.
+        """
+        sh = self.shadow
+        assert sh is not None
+        nan = math.nan
+        s_before, z_before = sh.s, sh.z
+        if tick.skipped and sh.s is not None:
+            sh.s += self._shadow_s_dot * tick.skipped * self.period
+        try:
+            step = sh.step(x, self.period)
+        except (ArithmeticError, ValueError):
+            sh.s, sh.z = s_before, z_before
+            return (nan,) * len(SHADOW_COLUMNS)
+        law = step.law
+        if _first_non_finite(law) is not None:
+            sh.s, sh.z = s_before, z_before
+            return (nan,) * len(SHADOW_COLUMNS)
+        self._shadow_s_dot = float(law.s_dot)
+        looping = self.mission is not None and self.mission.end == "loop" and not path.closed
+        if looping and sh.s is not None and sh.s >= path.length:
+            sh.s -= path.length
+        r_d = nan
+        if self.encoder is not None and not self.encoder.spec.knows_tau:
+            r_ref = guided_rate_reference(law, path.eval(step.s), self.k_g, x, self.vessel)
+            r_d = clamp_rate(r_ref, self.cfg.guided_max_yaw_rate)
+        return (step.s, law.y_e, law.tau_u, law.tau_r, r_d)
 
     @staticmethod
     def _estimate_columns(obs: tuple[float, ...]) -> tuple[float, float]:
