@@ -27,6 +27,19 @@ Going back, Rover reads a channel as ``RC_Channel::pwm_to_angle_dz_trim``: the P
 Thrust from the normalised pair depends on the propulsion:
 
 * ``abstract`` and ``steer-throttle``: ``tau = full_scale * value`` (A1 inverted).
+* ``rudder``: one throttle, ``tau_u = thrust_fwd_max_n * throttle`` ahead and
+  ``thrust_rev_max_n * throttle`` astern, and a rudder whose moment grows with the square of
+  the surge speed (``usv_companion.vessel``, R1)::
+
+        tau_r = c u |u| steer,   c = rudder_moment_coeff                                   (R1)
+
+  The allocation inverts it, ``steer = tau_r / (c u_f |u_f|)``, saturated to [-1, 1], with
+  ``u_f = sign(u) max(|u|, RUDDER_U_FLOOR_M_S)`` (sign(0) = +1) so the division is never by
+  zero. Near rest the law's yaw moment is first cut to what the rudder can give, c u^2
+  (:func:`usv_companion.controller.saturate`), so below the floor the steering is at most
+  (u / floor)^2 of full: at rest the rudder stays centred (it could do nothing), and it moves
+  out smoothly as the boat gathers way. Astern u |u| < 0 and the steering reverses, as the
+  flow over the rudder does.
 * ``skid``: ArduPilot's skid-steering mixer (``libraries/AR_Motors/AP_MotorsUGV.cpp``,
   ``output_skid_steering``), ported line by line in :func:`skid_mix`, gives each motor an output
   in [-1, 1]; a motor at +1 pushes ``thrust_fwd_max_n`` ahead and at -1 ``thrust_rev_max_n``
@@ -52,7 +65,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .vessel import VesselModel
+from .vessel import RUDDER_U_FLOOR_M_S, VesselModel
 
 PWM_NEUTRAL = 1500  # us
 PWM_HALF_RANGE = 500  # us, so normalised +-1 is 1000..2000 us
@@ -112,10 +125,25 @@ def clip(value: float, low: float = -1.0, high: float = 1.0) -> float:
 # --- (A1) normalisation ------------------------------------------------------------------------
 
 
-def normalise(vessel: VesselModel, tau_u: float, tau_r: float) -> Normalised:
-    """(A1): tau divided by the profile's full scale, clipped to [-1, 1]."""
-    thr = tau_u / vessel.full_scale_tau_u
-    steer = tau_r / vessel.full_scale_tau_r
+def rudder_dynamic_pressure(vessel: VesselModel, u: float, floor: bool = True) -> float:
+    """c u |u| of (R1) (N m per unit steer); with ``floor``, |u| taken at least as the floor."""
+    if floor:
+        u = math.copysign(max(abs(u), RUDDER_U_FLOOR_M_S), u if u != 0.0 else 1.0)
+    return vessel.rudder_moment_coeff * u * abs(u)
+
+
+def normalise(vessel: VesselModel, tau_u: float, tau_r: float, u: float = 0.0) -> Normalised:
+    """(A1): tau divided by the profile's full scale, clipped to [-1, 1].
+
+    ``rudder``: the throttle is tau_u over the thrust ahead or astern, the steering inverts
+    (R1) at the surge speed ``u`` (m/s) with its floor (module docstring).
+    """
+    if vessel.propulsion == "rudder":
+        thr = tau_u / (vessel.thrust_fwd_max_n if tau_u >= 0 else vessel.thrust_rev_max_n)
+        steer = tau_r / rudder_dynamic_pressure(vessel, u)
+    else:
+        thr = tau_u / vessel.full_scale_tau_u
+        steer = tau_r / vessel.full_scale_tau_r
     thr_c, steer_c = clip(thr), clip(steer)
     return Normalised(thr_c, steer_c, saturated=(thr_c != thr or steer_c != steer))
 
@@ -226,13 +254,18 @@ def denormalise(
     steering: float,
     asymmetry: float | None = None,
     steering_throttle_mix: float = 0.5,
+    u: float = 0.0,
 ) -> Tau:
     """The thrust the vessel produces for a normalised command (the inverse of :func:`normalise`).
 
     ``abstract`` / ``steer-throttle``: tau = full_scale * value. ``skid``: mixer (A4), with
-    ``asymmetry`` defaulting to :func:`thrust_asymmetry`.
+    ``asymmetry`` defaulting to :func:`thrust_asymmetry`. ``rudder``: (R1) at the surge speed
+    ``u`` (m/s), without the floor: no moment at rest.
     """
     thr, steer = clip(throttle), clip(steering)
+    if vessel.propulsion == "rudder":
+        f = vessel.thrust_fwd_max_n if thr >= 0 else vessel.thrust_rev_max_n
+        return Tau(f * thr, rudder_dynamic_pressure(vessel, u, floor=False) * steer)
     if vessel.propulsion == "skid":
         asym = thrust_asymmetry(vessel) if asymmetry is None else asymmetry
         return skid_tau(vessel, skid_mix(thr, steer, asym, steering_throttle_mix))
@@ -333,9 +366,13 @@ def tau_to_rc(
     tau_u: float,
     tau_r: float,
     pilot_steer_type: int = PILOT_STEER_DEFAULT,
+    u: float = 0.0,
 ) -> RcPwm:
-    """tau -> RC ch1/ch3 PWM through (A1), (A2), pre-compensating Rover's steering reversal."""
-    n = normalise(vessel, tau_u, tau_r)
+    """tau -> RC ch1/ch3 PWM through (A1), (A2), pre-compensating Rover's steering reversal.
+
+    ``u``: the surge speed (m/s), for the rudder allocation (R1).
+    """
+    n = normalise(vessel, tau_u, tau_r, u)
     throttle_pwm = normalised_to_pwm(n.throttle)
     # Rover decides on the integer throttle it reads back, so decide on the same number
     thr_in = rover_control_in(throttle_pwm, ROVER_THROTTLE_HIGH_IN)
@@ -349,6 +386,7 @@ def rc_to_tau(
     throttle_pwm: float,
     pilot_steer_type: int = PILOT_STEER_DEFAULT,
     asymmetry: float | None = None,
+    u: float = 0.0,
 ) -> Tau:
     """RC ch1/ch3 PWM -> tau, the way the SITL's MANUAL mode does it (without integer steps).
 
@@ -358,7 +396,7 @@ def rc_to_tau(
     thr = pwm_to_normalised(throttle_pwm)
     thr_in = rover_control_in(throttle_pwm, ROVER_THROTTLE_HIGH_IN)  # what Rover decides on
     steer = pwm_to_normalised(steering_pwm) * pilot_steering_sign(thr_in, pilot_steer_type)
-    return denormalise(vessel, thr, steer, asymmetry)
+    return denormalise(vessel, thr, steer, asymmetry, u=u)
 
 
 def pwm_quantum_tau(vessel: VesselModel) -> Tau:

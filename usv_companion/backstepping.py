@@ -187,13 +187,16 @@ def yaw_law(
     k2: float,
     k3: float,
     ops: Ops = ScalarOps,
+    integral: Any = 0.0,
 ) -> tuple[Any, Any]:
     """(tau_r, r_dot_cmd) of the corrected eq. (10).
 
     The divisor 1 + B is kept at or above ``DIVISOR_FLOOR`` (1 - m11/m22) (module docstring).
+    ``integral``: ki_r z_r, the integral action on Theta2 (rad/s^2), subtracted from the
+    numerator (docs/control.md, eq. I2); 0 is the paper's law.
     """
     den = ops.maximum(1.0 + drift.B, DIVISOR_FLOOR * (1.0 - vessel.m11 / vessel.m22))
-    r_dot_cmd = (-k2 * theta2 - k3 * theta3 - drift.A + phi_sf_ddot + phi_los_ddot) / den
+    num = -k2 * theta2 - k3 * theta3 - integral - drift.A + phi_sf_ddot + phi_los_ddot
+    r_dot_cmd = num / den
     tau_r = vessel.m33 * r_dot_cmd - (vessel.m11 - vessel.m22) * u * v + vessel.d33 * r
     return tau_r, r_dot_cmd
-

@@ -38,11 +38,18 @@ from typing import Any, Literal
 import numpy as np
 
 from .backstepping import BacksteppingGains
-from .controller import LawOutput, LawSetup, Reference, VesselState, control_law
+from .controller import (
+    LawOutput,
+    LawSetup,
+    Reference,
+    VesselState,
+    control_law,
+    initial_law_state,
+)
 from .current_observer import CurrentObserver
 from .dynamics import Disturbance, Plant, rk4_step
 from .frenet import serret_frenet_errors
-from .guidance import LookAhead, initial_guidance_state
+from .guidance import LookAhead
 from .mission.model import SpeedProfile
 from .ops import ArrayOps, Ops, ScalarOps
 from .paths import Path
@@ -242,10 +249,13 @@ def simulate_batch(
     progress: Callable[[float, float], None] | None = None,
     observer: CurrentObserver | None = None,
     governor: SpeedGovernor | None = None,
+    plant_vessel: VesselModel | None = None,
 ) -> BatchResult:
     """Run the closed loop of every boat of ``initial`` at once and log it.
 
     See the module docstring. ``speeds`` is a mission's speed profile or a constant u_d (m/s).
+    ``plant_vessel``: the hull that is simulated, when it is not the one the law assumes
+    (``vessel``): model mismatch.
     """
     cfg = config or BatchConfig()
     scalar = initial.scalar
@@ -257,7 +267,7 @@ def simulate_batch(
     n = initial.n
     speed_at = _speed_lookup(speeds, scalar)
     plant = Plant(
-        vessel,
+        plant_vessel or vessel,
         dt=cfg.plant_dt if cfg.mode == "zoh" else cfg.control_dt,
         current_ned=cfg.current_ned,
         disturbance=disturbance,
@@ -273,7 +283,7 @@ def simulate_batch(
         )
     # the given velocity is over ground; the plant's is relative to the water (as simulate)
     state: tuple[Any, ...] = plant.state_from_ground(*start)
-    z0 = initial_guidance_state(guidance)
+    z0 = initial_law_state(vessel, guidance)
     z: tuple[Any, ...] = tuple(zi + 0.0 * s for zi in z0) if not scalar else z0
     n_z = len(z)
     setup = LawSetup(vessel, gains, guidance, cfg.saturation_aware)
@@ -339,9 +349,7 @@ def simulate_batch(
             else:  # the law saw noisy data: the true errors from the true state
                 geo = path.eval(s)
                 beta = ops.atan2(v_g, u_g)
-                x_e, y_e, phi_e = serret_frenet_errors(
-                    state[0], state[1], state[2], beta, geo, ops
-                )
+                x_e, y_e, phi_e = serret_frenet_errors(state[0], state[1], state[2], beta, geo, ops)
             values = (
                 state[0],
                 state[1],

@@ -12,7 +12,13 @@ The chain, in the order it is evaluated:
    own, which include the integrator dynamics, and returns z_dot.
 7. Corrected yaw law, eq. (10) (ERRATA). For a heading reference, Theta2 = psi - phi_sf -
    phi_los: beta leaves the error and its derivatives leave the law (A = B = 0).
-8. Actuator saturation, applied after the law and reported.
+8. Actuator saturation, applied after the law and reported. For a ``rudder`` profile the yaw
+   moment is also cut to what the rudder gives at this speed, c u^2 (allocation, R1).
+9. Integral action (the profile's ki_u, ki_r > 0; docs/control.md): two more states after the
+   guidance law's, z_u = int Theta1 dt and z_r = int Theta2 dt, enter (9) and (10) as
+   -ki_u m11 z_u and -ki_r z_r in the acceleration; their rates stop while the actuator
+   saturates in the direction the integral would push it (conditional integration) and at the
+   clamps z_u_max_m, z_r_max_rad_s (anti-windup).
 
 The law is written against :mod:`usv_companion.ops`, so :func:`control_law` also runs on numpy
 arrays of boats (the batch simulator). :class:`Controller` keeps the path parameter s of one
@@ -53,12 +59,39 @@ __all__ = [
     "Reference",
     "VesselState",
     "control_law",
+    "initial_law_state",
+    "reset_integrators",
     "saturate",
 ]
 
 
-def saturate(vessel: VesselModel, tau_u: Any, tau_r: Any, ops: Ops = ScalarOps) -> tuple[Any, Any]:
-    """Clip the commands to the vessel's box limits (None means unbounded)."""
+INTEGRAL_STATES: tuple[str, ...] = ("z_u", "z_r")  # m, rad s: int Theta1 dt, int Theta2 dt
+
+
+def initial_law_state(vessel: VesselModel, guidance: LookAhead) -> tuple[float, ...]:
+    """The law's internal states at the start: the guidance law's, then the integrators."""
+    z = initial_guidance_state(guidance)
+    return (*z, 0.0, 0.0) if vessel.integral else z
+
+
+def reset_integrators(vessel: VesselModel, z: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``z`` with the integral states set to 0 (on engage and on takeover)."""
+    if not vessel.integral:
+        return z
+    return (*z[: len(z) - len(INTEGRAL_STATES)], 0.0 * z[-2], 0.0 * z[-1])
+
+
+def saturate(
+    vessel: VesselModel, tau_u: Any, tau_r: Any, ops: Ops = ScalarOps, u: Any = None
+) -> tuple[Any, Any]:
+    """Clip the commands to the vessel's box limits (None means unbounded).
+
+    A ``rudder`` profile with the surge speed ``u`` (m/s) also limits |tau_r| to c u^2, the
+    rudder's moment at full steer (R1 of :mod:`usv_companion.allocation`).
+    """
+    if vessel.propulsion == "rudder" and u is not None:
+        lim = vessel.rudder_moment_coeff * u * u
+        tau_r = ops.maximum(ops.minimum(tau_r, lim), -lim)
     if vessel.tau_u_max is not None:
         tau_u = ops.minimum(tau_u, vessel.tau_u_max)
     if vessel.tau_u_min is not None:
@@ -104,6 +137,15 @@ def control_law(
     vessel, gains, guidance, saturation_aware = setup
     x, y, psi, u, v, r = state
     u_d, u_d_dot, u_d_ddot, current, z = ref
+    integral = vessel.integral
+    z_u = z_r = 0.0
+    if integral:
+        if not z:
+            z = initial_law_state(vessel, guidance)
+        z, (z_u, z_r) = z[:-2], z[-2:]
+        # the clamps (anti-windup): the law never uses more than z_max, whatever the caller did
+        z_u = ops.maximum(ops.minimum(z_u, vessel.z_u_max_m), -vessel.z_u_max_m)
+        z_r = ops.maximum(ops.minimum(z_r, vessel.z_r_max_rad_s), -vessel.z_r_max_rad_s)
     # 2. surge law (9): u_dot = u_d_dot - k1 Theta1, so u_ddot = u_d_ddot - k1 Theta1_dot
     # current in body axes; the paper's law (None) takes the ground velocity as through the water
     u_c, v_c = (0.0, 0.0) if current is None else current_body(psi, current, ops)
@@ -111,6 +153,10 @@ def control_law(
     tau_u_cmd, theta1 = surge_law(vessel, u, v, r, u_d, u_d_dot, gains.k1, u_c, v_c)
     u_dot = u_d_dot - gains.k1 * theta1
     u_ddot = u_d_ddot - gains.k1 * (u_dot - u_d_dot)
+    if integral:  # (I1): u_dot = u_d_dot - k1 Theta1 - ki_u z_u, z_u_dot = Theta1
+        tau_u_cmd = tau_u_cmd - vessel.ki_u * vessel.m11 * z_u
+        u_dot = u_dot - vessel.ki_u * z_u
+        u_ddot = u_d_ddot - gains.k1 * (u_dot - u_d_dot) - vessel.ki_u * theta1
     if saturation_aware and (vessel.tau_u_max is not None or vessel.tau_u_min is not None):
         tau_u_sat, _ = saturate(vessel, tau_u_cmd, 0.0 * tau_u_cmd, ops)
         u_w_dot = (vessel.m22 * v_w * r - vessel.d11 * u_w + tau_u_sat) / vessel.m11
@@ -179,9 +225,16 @@ def control_law(
         gains.k2,
         gains.k3,
         ops,
+        vessel.ki_r * z_r,
     )
     # 8. saturation
-    tau_u, tau_r = saturate(vessel, tau_u_cmd, tau_r_cmd, ops)
+    tau_u, tau_r = saturate(vessel, tau_u_cmd, tau_r_cmd, ops, u_w)
+    if integral:  # 9. integrator rates with conditional integration and clamps (anti-windup)
+        z_dot = (
+            *z_dot,
+            _integrator_rate(theta1, tau_u_cmd - tau_u, z_u, vessel.z_u_max_m, ops),
+            _integrator_rate(theta2, tau_r_cmd - tau_r, z_r, vessel.z_r_max_rad_s, ops),
+        )
     return LawOutput(
         tau_u=tau_u,
         tau_r=tau_r,
@@ -200,7 +253,22 @@ def control_law(
         r_dot_cmd=r_dot_cmd,
         z_dot=z_dot,
         phi_los_dot=phi_los_dot,
+        z_u=z_u,
+        z_r=z_r,
     )
+
+
+def _integrator_rate(error: Any, excess: Any, z: Any, z_max: float, ops: Ops) -> Any:
+    """d/dt of an integral of ``error`` feeding back as -ki z, with anti-windup.
+
+    Integrating ``error`` moves the command by -ki error dt, so it deepens the saturation when
+    the command's excess over the limit (cmd - applied) and the error have opposite signs: the
+    rate is then 0. It is 0 too at the clamp +-z_max when it would push further out.
+    """
+    zero = 0.0 * error
+    deepens = excess * error < 0.0
+    beyond = ((z >= z_max) & (error > 0.0)) | ((z <= -z_max) & (error < 0.0))
+    return ops.where(deepens | beyond, zero, error)
 
 
 class ControlStep(NamedTuple):
@@ -245,9 +313,13 @@ class Controller:
         self.setup = LawSetup(vessel, gains, guidance)
         self.speed_at: Callable[[float], float] = u_d
         self.s: float | None = s0
-        self.z: tuple[float, ...] = initial_guidance_state(guidance)
+        self.z: tuple[float, ...] = initial_law_state(vessel, guidance)
         # an estimate (V_n, V_e) of the current (m/s) for control_law's ``current``; None: none
         self.current: tuple[float, float] | None = None
+
+    def reset_integrators(self) -> None:
+        """Zero the integral action (on engage and on takeover); the guidance state is kept."""
+        self.z = reset_integrators(self.vessel, self.z)
 
     def evaluate(self, state: VesselState, s: float | None = None) -> LawOutput:
         """The law at the current (or given) s, without advancing s."""

@@ -69,7 +69,8 @@ class Reference(NamedTuple):
 
     ``current``: an estimate (V_n, V_e) of the ocean current (m/s, NED); None is the paper's
     law, which takes the ground velocity for the velocity through the water.
-    ``z``: the internal state of a stateful guidance law (ILOS, ALOS); () for its initial state.
+    ``z``: the internal state of a stateful guidance law (ILOS, ALOS), followed by the
+    integrators z_u, z_r when the profile has integral action; () for the initial state.
     """
 
     u_d: Any  # desired surge speed (m/s)
@@ -99,6 +100,8 @@ class LawOutput(NamedTuple):
     r_dot_cmd: Any  # commanded yaw acceleration (rad/s^2)
     z_dot: tuple[Any, ...] = ()  # rates of the guidance law's internal states (ILOS, ALOS)
     phi_los_dot: Any = None  # rad/s, with a stateful law's integrator dynamics included
+    z_u: Any = 0.0  # m, the integral of Theta1 the law used (after its clamp); 0: no integral
+    z_r: Any = 0.0  # rad s, the integral of Theta2 the law used (after its clamp)
 
     @property
     def saturated_u(self) -> Any:

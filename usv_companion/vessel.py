@@ -29,8 +29,9 @@ from typing import Any, Literal
 
 from .errors import VesselError
 
-Propulsion = Literal["abstract", "skid", "steer-throttle"]
-PROPULSIONS: tuple[str, ...] = ("abstract", "skid", "steer-throttle")
+Propulsion = Literal["abstract", "skid", "rudder", "steer-throttle"]
+PROPULSIONS: tuple[str, ...] = ("abstract", "skid", "rudder", "steer-throttle")
+RUDDER_U_FLOOR_M_S = 0.5  # least |u| the rudder allocation divides by (m/s), see allocation
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,24 @@ class VesselModel:
     full_scale_tau_u, full_scale_tau_r : force and moment that a normalised command of 1.0
         stands for (throttle and steering, RC PWM 1500 +- 500). Must cover the limits.
     propulsion : ``abstract`` (tau commanded directly), ``skid`` (twin thrusters mixed as
-        ArduPilot's skid steering) or ``steer-throttle`` (rudder or vectored thrust).
+        ArduPilot's skid steering), ``rudder`` (one throttle and a rudder) or
+        ``steer-throttle`` (vectored thrust: tau = full scale x command, as ``abstract``).
+    rudder_moment_coeff : for ``rudder``, the yaw moment per (m/s)^2 at full steering,
+        N m s^2/m^2::
+
+            tau_r = rudder_moment_coeff * u |u| * steer,   steer in [-1, 1]             (R1)
+
+        The rudder's lift grows with the square of the flow over it, so its moment is nil at
+        rest; astern (u < 0) the flow over the rudder reverses and so does the moment: the same
+        steer turns the boat the other way. (R1) ignores the propeller wash over the rudder.
+    actuator_lag_s : optional first-order lag of the actuators (s), ``None``: not known.
+    ki_u : integral gain on the surge speed, 1/s^2 (0: off, the paper's law). With it the surge
+        error obeys Theta1_ddot + k1 Theta1_dot + ki_u Theta1 = 0 on an exact model
+        (docs/control.md).
+    ki_r : integral gain on the course error Theta2, 1/s^3 (0: off). Closed loop
+        s^3 + k3 s^2 + k2 s + ki_r: stable for ki_r < k2 k3.
+    z_u_max_m, z_r_max_rad_s : anti-windup clamps of the integrals of Theta1 (m) and of
+        Theta2 (rad s).
     thruster_y_m : lateral lever arm of each thruster for ``skid``, m.
     thrust_fwd_max_n, thrust_rev_max_n : bollard thrust of one thruster ahead / astern, N.
     length_m : overall length, m (for plots and sanity checks).
@@ -74,10 +92,21 @@ class VesselModel:
     length_m: float = 1.0  # overall length (m)
     max_speed_m_s: float | None = None  # fastest plausible speed over ground (m/s)
     max_yaw_rate_rad_s: float | None = None  # fastest plausible |yaw rate| (rad/s)
+    rudder_moment_coeff: float = 0.0  # yaw moment per (m/s)^2 at full steer (N m s^2/m^2)
+    actuator_lag_s: float | None = None  # actuator time constant (s)
+    ki_u: float = 0.0  # integral gain on Theta1 (1/s^2), 0: the paper's law
+    ki_r: float = 0.0  # integral gain on Theta2 (1/s^3), 0: the paper's law
+    z_u_max_m: float = 5.0  # clamp of the integral of Theta1 (m)
+    z_r_max_rad_s: float = 2.0  # clamp of the integral of Theta2 (rad s)
     source: str = ""  # citation of the parameters
 
     def __post_init__(self) -> None:
         validate_vessel(self)
+
+    @property
+    def integral(self) -> bool:
+        """True when the law has integral action (ki_u or ki_r positive)."""
+        return self.ki_u > 0.0 or self.ki_r > 0.0
 
     @property
     def saturates(self) -> bool:
@@ -132,6 +161,25 @@ def validate_vessel(vessel: VesselModel) -> None:
             f"{where}: field 'propulsion' must be one of {', '.join(PROPULSIONS)}, "
             f"got {vessel.propulsion!r}"
         )
+    for name in ("ki_u", "ki_r"):
+        value = getattr(vessel, name)
+        if not math.isfinite(value) or value < 0:
+            raise VesselError(f"{where}: field {name!r} must be >= 0, got {value!r}")
+    for name in ("z_u_max_m", "z_r_max_rad_s"):
+        value = getattr(vessel, name)
+        if not math.isfinite(value) or value <= 0:
+            raise VesselError(f"{where}: field {name!r} must be positive, got {value!r}")
+    if vessel.actuator_lag_s is not None and (
+        not math.isfinite(vessel.actuator_lag_s) or vessel.actuator_lag_s < 0
+    ):
+        raise VesselError(f"{where}: field 'actuator_lag_s' must be >= 0 or absent")
+    if vessel.propulsion == "rudder":
+        for name in ("rudder_moment_coeff", "thrust_fwd_max_n", "thrust_rev_max_n"):
+            value = getattr(vessel, name)
+            if not math.isfinite(value) or value <= 0:
+                raise VesselError(
+                    f"{where}: field {name!r} must be positive for rudder propulsion, got {value!r}"
+                )
     if vessel.propulsion == "skid":
         for name in ("thruster_y_m", "thrust_fwd_max_n", "thrust_rev_max_n"):
             value = getattr(vessel, name)
@@ -200,10 +248,65 @@ OTTER = VesselModel(
     ),
 )
 
-PROFILES: dict[str, VesselModel] = {v.name: v for v in (CYBERSHIP2_PAPER, OTTER)}
+# ArduPilot's SITL motorboat (libraries/SITL/SIM_Sailboat.cpp, frame "motorboat"), as a
+# rudder profile. Its physics:
+#   surge  m u_dot = 50 thr - 0.5 u|u|,  thr = (pwm - 1500)/500 in [-1, 1]
+#          (throttle_force = throttle_out * 50; hull_drag = 0.5 u^2, signed), i.e.
+#          0.1 (pwm - 1500) - 0.5 u|u|
+#   yaw    r = 2 u / D(steer), D = 1.8 sin(35 deg) / sin(steer 35 deg) (turning circle, m):
+#          r = (2 / 1.8) u sin(35 steer deg) / sin(35 deg); no yaw inertia, no sideslip.
+# Assumptions, to put it into the diagonal model of eq. (2):
+#   m11 = m = 1 kg: Sailboat sets no mass of its own (the Aircraft base's); not identified.
+#   d11: the quadratic drag linearised as a secant at the design speed u0 = 5 m/s,
+#        d11 = 0.5 u0 = 2.5 N s/m (tau_u = 12.5 N = 25 % throttle holds 5 m/s). Off u0 the
+#        integral action (ki_u) takes up the difference.
+#   yaw:  m33 r_dot = -d33 r + tau_r with (R1) tau_r = c u|u| steer: steady r = c u^2 steer / d33.
+#        Matching r = k u steer, k = 2/1.8 = 1.11 1/m (full steer; small steer gives 1.18), at
+#        u0 gives c / d33 = k / u0. The scale is free: d33 = 1 N m s, so c = 0.222 N m s^2/m^2;
+#        m33 = d33 T with T = 0.05 s (no yaw inertia in the SIM: one 50 Hz loop of lag).
+#        Off u0 the real yaw gain is u0/u times the model's; ki_r takes up the steady part.
+#   sway: no sideslip in the SIM: m22 = 2 m11 (the law needs m22 > m11) and d22 = 100 m11,
+#        so v stays below 1 % of u r.
+# Integral action is on (ki_u, ki_r): the model is known to be wrong away from u0.
+ARDUPILOT_MOTORBOAT = VesselModel(
+    name="ardupilot-motorboat",
+    m11=1.0,  # kg (assumed, see above)
+    m22=2.0,  # kg
+    m33=0.05,  # kg m^2
+    d11=2.5,  # N s/m, secant of 0.5 u|u| at 5 m/s
+    d22=100.0,  # N s/m
+    d33=1.0,  # N m s
+    tau_u_max=50.0,  # N, full throttle ahead
+    tau_u_min=-50.0,  # N, full astern
+    full_scale_tau_u=50.0,  # N
+    full_scale_tau_r=0.2222 * 25.0,  # N m, full steer at 5 m/s
+    propulsion="rudder",
+    thrust_fwd_max_n=50.0,  # N
+    thrust_rev_max_n=50.0,  # N
+    rudder_moment_coeff=0.2222,  # N m s^2/m^2
+    length_m=1.0,  # m
+    max_speed_m_s=10.5,  # top speed sqrt(50 / 0.5) = 10 m/s
+    ki_u=4.0,  # 1/s^2: slow surge root ~ ki_u / k1 = 0.4 1/s
+    ki_r=4.0,  # 1/s^3: slow course root ~ ki_r / k2 = 0.2 1/s
+    source=(
+        "ArduPilot libraries/SITL/SIM_Sailboat.cpp (motorboat frame), reduced to eq. (2) with "
+        "a rudder as commented in usv_companion/vessel.py"
+    ),
+)
+
+PROFILES: dict[str, VesselModel] = {
+    v.name: v for v in (CYBERSHIP2_PAPER, OTTER, ARDUPILOT_MOTORBOAT)
+}
 
 _FIELD_NAMES = tuple(f.name for f in fields(VesselModel))
-_OPTIONAL = ("tau_u_max", "tau_u_min", "tau_r_max", "max_speed_m_s", "max_yaw_rate_rad_s")
+_OPTIONAL = (
+    "tau_u_max",
+    "tau_u_min",
+    "tau_r_max",
+    "max_speed_m_s",
+    "max_yaw_rate_rad_s",
+    "actuator_lag_s",
+)
 
 
 def vessel_from_mapping(data: Mapping[str, Any], name: str = "custom") -> VesselModel:

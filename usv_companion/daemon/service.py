@@ -543,6 +543,8 @@ class Daemon:
             self.taken_over = True
             self._release_pending = True  # hand the sticks back at once
             self._t_released = now
+            if self.controller is not None:  # what was learnt under our thrust is stale now
+                self.controller.reset_integrators()
         if new is State.WAITING_LINK:
             self.session.on_link_lost()
         if new is State.DONE and self.mission is not None and self.mission.end == "hold":
@@ -553,6 +555,7 @@ class Daemon:
         mission, ctl = self.mission, self.controller
         assert mission is not None and ctl is not None  # engaging needs no blocker: it is bound
         self.inputs.clear()
+        ctl.reset_integrators()  # integral action starts from 0 at every engagement
         st = self.telemetry.state
         if self.engaged_once and st is not None:
             # re-engaging after a takeover: pick the path up where the boat is now
@@ -654,12 +657,15 @@ class Daemon:
         if not enc.spec.knows_tau:
             r_max = self.cfg.guided_max_yaw_rate
             r_ref = guided_rate_reference(law, path.eval(step.s), self.k_g, x, self.vessel)
+            # integral action in GUIDED: on the turn rate and on the speed asked for (control.md)
+            r_ref -= self.vessel.ki_r / mission.gains.k3 * float(law.z_r)
+            u_d -= self.vessel.ki_u / mission.gains.k1 * float(law.z_u)
             r_d = clamp_rate(r_ref, r_max)
             if not math.isfinite(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
                 self._fail("non-finite yaw-rate reference r_d", tick)
                 return
         boot = self.boot_ms()
-        sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot)
+        sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot, u=x.u)
         self._send_setpoint(sp, tick)
         if sp.tau_u is not None and sp.tau_r is not None:
             self.inputs.record(now, sp.tau_u, sp.tau_r)

@@ -169,19 +169,28 @@ class SetpointEncoder:
         self.pilot_steer_type = pilot_steer_type
 
     def command(
-        self, tau_u: float, tau_r: float, u_d: float, r_d: float, time_boot_ms: int
+        self,
+        tau_u: float,
+        tau_r: float,
+        u_d: float,
+        r_d: float,
+        time_boot_ms: int,
+        u: float = 0.0,
     ) -> Setpoint:
-        """The set-point for a control step: tau for the manual outputs, (u_d, r_d) for guided."""
+        """The set-point for a control step: tau for the manual outputs, (u_d, r_d) for guided.
+
+        ``u``: the surge speed (m/s) the rudder allocation needs (``allocation``, R1).
+        """
         name = self.spec.name
         if name == "manual-rc":
-            pwm = allocation.tau_to_rc(self.vessel, tau_u, tau_r, self.pilot_steer_type)
-            applied = self._rover_manual_tau(pwm.steering_pwm, pwm.throttle_pwm)
+            pwm = allocation.tau_to_rc(self.vessel, tau_u, tau_r, self.pilot_steer_type, u)
+            applied = self._rover_manual_tau(pwm.steering_pwm, pwm.throttle_pwm, u)
             msg = rc_override(
                 self.target_system, self.target_component, pwm.steering_pwm, pwm.throttle_pwm
             )
             return Setpoint(msg, applied.tau_u, applied.tau_r)
         if name == "manual-control":
-            pwm = allocation.tau_to_rc(self.vessel, tau_u, tau_r, self.pilot_steer_type)
+            pwm = allocation.tau_to_rc(self.vessel, tau_u, tau_r, self.pilot_steer_type, u)
             steer = allocation.normalised_to_manual_control(
                 allocation.pwm_to_normalised(pwm.steering_pwm)
             )
@@ -189,7 +198,7 @@ class SetpointEncoder:
                 allocation.pwm_to_normalised(pwm.throttle_pwm)
             )
             applied = self._rover_manual_tau(
-                allocation.manual_control_to_pwm(steer), allocation.manual_control_to_pwm(thr)
+                allocation.manual_control_to_pwm(steer), allocation.manual_control_to_pwm(thr), u
             )
             return Setpoint(manual_control(self.target_system, steer, thr), *applied_pair(applied))
         return Setpoint(
@@ -198,7 +207,9 @@ class SetpointEncoder:
             None,
         )
 
-    def _rover_manual_tau(self, steering_pwm: int, throttle_pwm: int) -> allocation.Tau:
+    def _rover_manual_tau(
+        self, steering_pwm: int, throttle_pwm: int, u: float = 0.0
+    ) -> allocation.Tau:
         """The thrust Rover's MANUAL mode makes of two channels: it reads them as integers,
         throttle in whole percent and steering in 1/4500 (``RC_Channel::pwm_to_angle_dz_trim``),
         flips the steering when backing (PILOT_STEER_TYPE 0), then mixes."""
@@ -209,6 +220,7 @@ class SetpointEncoder:
             self.vessel,
             thr_in / allocation.ROVER_THROTTLE_HIGH_IN,
             sign * str_in / allocation.ROVER_STEERING_HIGH_IN,
+            u=u,
         )
 
     def neutral(self, time_boot_ms: int) -> Setpoint:
