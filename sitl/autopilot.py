@@ -161,6 +161,7 @@ def default_params(vessel: VesselModel) -> list[ParamSpec]:
     rate_p = vessel.m33 * 4.0 / vessel.full_scale_tau_r
     rate_ff = vessel.d33 / vessel.full_scale_tau_r
     asym = allocation.thrust_asymmetry(vessel)
+    servo1, servo3 = (73, 74) if vessel.propulsion == "skid" else (26, 70)
     return [
         ParamSpec("FRAME_CLASS", 2, 0, 3, is_int=True, read_only=True, doc="2 = boat"),
         ParamSpec("MAV_SYSID", 1, 1, 255, is_int=True, read_only=True, doc="this vehicle"),
@@ -179,6 +180,13 @@ def default_params(vessel: VesselModel) -> list[ParamSpec]:
         ParamSpec("RC3_TRIM", 1500, 800, 2200, is_int=True),
         ParamSpec("RC3_MAX", 2000, 800, 2200, is_int=True),
         ParamSpec("RC3_DZ", 0, 0, 200, is_int=True),
+        # the outputs' functions as ArduPilot's (SRV_Channel.h): skid 73/74, else 26/70
+        ParamSpec("SERVO1_FUNCTION", servo1, 0, 200, is_int=True, doc="26 steer, 73 left"),
+        ParamSpec("SERVO3_FUNCTION", servo3, 0, 200, is_int=True, doc="70 throttle, 74 right"),
+        *(
+            ParamSpec(f"SERVO{ch}_FUNCTION", 0, 0, 200, is_int=True, doc="0 = disabled")
+            for ch in (2, *range(4, 17))
+        ),
         ParamSpec("MOT_THST_ASYM", asym, 1.0, 10.0, doc="skid thrust asymmetry"),
         ParamSpec("MOT_STR_THR_MIX", 0.5, 0.2, 1.0, doc="skid steering priority"),
         ParamSpec("CRUISE_SPEED", cruise_speed, 0.01, 1000.0, doc="m/s at CRUISE_THROTTLE"),

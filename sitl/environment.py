@@ -361,6 +361,9 @@ class World:
         elif self.vessel.propulsion == "skid":
             tau = allocation.skid_tau(self.vessel, allocation.SkidOutputs(s1, s3))
             tau_u, tau_r = tau.tau_u, tau.tau_r
+        elif self.vessel.propulsion == "rudder":  # (R1): the rudder's moment grows with u|u|
+            tau = allocation.denormalise(self.vessel, s3, s1, u=self.state[3])
+            tau_u, tau_r = tau.tau_u, tau.tau_r
         else:
             tau_u = self.vessel.full_scale_tau_u * s3
             tau_r = self.vessel.full_scale_tau_r * s1

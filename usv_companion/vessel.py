@@ -344,6 +344,50 @@ def vessel_from_mapping(data: Mapping[str, Any], name: str = "custom") -> Vessel
     return VesselModel(**data)
 
 
+def top_speed_m_s(vessel: VesselModel) -> float:
+    """The fastest steady surge speed the profile claims (m/s).
+
+    The steady state of eq. (2) under full thrust ahead, ``tau_u_max / d11`` (the full scale
+    without a limit), and no more than ``max_speed_m_s`` when the profile sets it.
+    """
+    thrust = vessel.tau_u_max if vessel.tau_u_max is not None else vessel.full_scale_tau_u
+    speed = thrust / vessel.d11
+    if vessel.max_speed_m_s is not None:
+        speed = min(speed, vessel.max_speed_m_s)
+    return speed
+
+
+SPEED_MARGIN = 0.9  # a mission may ask for at most this share of the top speed (control margin)
+
+
+def mission_fit(
+    vessel: VesselModel, mission_vessel: str | None, speeds: tuple[float, ...]
+) -> tuple[str | None, str | None]:
+    """Does a mission written for ``mission_vessel`` fit the boat whose profile is ``vessel``?
+
+    The mission's ``vessel:`` is only a default: the boat's own profile (the daemon's config,
+    ``--vessel``) wins. Returns (refusal, warning): a refusal when a leg asks for more than
+    ``SPEED_MARGIN`` of :func:`top_speed_m_s` (the law would saturate the thrust for the whole
+    leg, with nothing left to steer or to reject a disturbance); a warning when the mission
+    names another vessel (its gains and look-ahead were tuned for that hull).
+    """
+    refusal = warning = None
+    top = top_speed_m_s(vessel)
+    fastest = max(speeds) if speeds else 0.0
+    if fastest > SPEED_MARGIN * top:
+        refusal = (
+            f"the mission asks for {fastest:g} m/s, but the boat's profile {vessel.name!r} tops "
+            f"out at {top:.2f} m/s (at most {SPEED_MARGIN:.0%} of it, {SPEED_MARGIN * top:.2f} "
+            "m/s, leaves thrust to steer); lower the mission's speeds or check --vessel"
+        )
+    if mission_vessel is not None and mission_vessel != vessel.name:
+        warning = (
+            f"the mission was written for vessel {mission_vessel!r} but this boat's profile is "
+            f"{vessel.name!r}: its gains and look-ahead may not suit this hull"
+        )
+    return refusal, warning
+
+
 def get_profile(name: str) -> VesselModel:
     """A built-in profile by name."""
     try:

@@ -29,6 +29,7 @@ from ..errors import UsvError
 from ..mavlink.setpoints import OUTPUT_MODES
 from ..mission.loader import load_mission
 from ..mission.model import Mission
+from ..vessel import mission_fit
 from ..vessel_io import load_vessel
 
 LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
@@ -230,6 +231,12 @@ def run(args: argparse.Namespace) -> int:
     # a vehicle mission names no vessel (usv_companion.mission.items.items_to_document)
     vessel_name = settings.vessel or (mission.vessel if mission is not None else None)
     vessel = load_vessel(vessel_name or "cybership2-paper")
+    if mission is not None:  # the boat's profile wins; the mission must fit it (vessel.py)
+        refusal, warning = mission_fit(vessel, mission.vessel, mission.speeds.speeds)
+        if warning is not None:
+            print(f"usv-companion: warning: {warning}", file=sys.stderr)
+        if refusal is not None:
+            raise UsvError(refusal)
     listener = setup_logging(settings.verbose)
     hooks, closers = build_hooks(settings)
     daemon = Daemon(settings, mission, vessel, hooks=hooks)

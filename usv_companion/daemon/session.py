@@ -1,5 +1,6 @@
 """Start-up with the vehicle, once it is heard: the local origin, the MAV_GCS_SYSID check, the
-stream rates, the rates report, and ``--auto-engage``; again (streams only) after a link loss.
+propulsion check (SERVOn_FUNCTION against the profile), the stream rates, the rates report, and
+``--auto-engage``; again (streams only) after a link loss.
 
 Every wait goes through the daemon's injected clock (:func:`usv_companion.clock.wait_for`,
 ``clock.sleep_until``), so the whole session runs on a :class:`usv_companion.clock.FakeClock`
@@ -40,6 +41,53 @@ AUTO_ENGAGE_PERIOD_S = 1.5  # between --auto-engage attempts (s)
 AUTO_ENGAGE_POLL_S = 0.1  # while not ready to ask yet (s)
 AUTO_ENGAGE_ATTEMPTS = 8
 FALLBACK_RATES_HZ = (50.0, 40.0, 25.0, 20.0, 10.0, 5.0, 2.0, 1.0)
+
+# SERVOn_FUNCTION values that tell the propulsion apart (libraries/SRV_Channel/SRV_Channel.h,
+# enum Aux_servo_function_t: k_steering 26, k_throttle 70, k_throttleLeft 73,
+# k_throttleRight 74). Rover has SERVO1..SERVO16 on every board.
+SERVO_FUNCTION_NAMES: dict[int, str] = {
+    0: "Disabled",
+    26: "GroundSteering",
+    70: "Throttle",
+    73: "ThrottleLeft",
+    74: "ThrottleRight",
+}
+SERVO_CHANNELS = 16
+RUDDER_FUNCTIONS = frozenset((26, 70))
+SKID_FUNCTIONS = frozenset((73, 74))
+# the vehicle kinds each profile propulsion fits ("abstract" is not checked)
+PROPULSION_FITS: dict[str, tuple[str, ...]] = {
+    "rudder": ("rudder",),
+    "steer-throttle": ("rudder",),
+    "skid": ("skid",),
+}
+
+
+def propulsion_from_servo_functions(functions: dict[int, int]) -> str | None:
+    """The vehicle's propulsion from its SERVOn_FUNCTION values (channel -> function).
+
+    ``rudder``: a ground-steering (26) and a throttle (70) output and no left/right throttle;
+    ``skid``: ThrottleLeft (73) and ThrottleRight (74) and no steering; None: neither, or both.
+    """
+    have = set(functions.values())
+    rudder = have >= RUDDER_FUNCTIONS
+    skid = have >= SKID_FUNCTIONS
+    if rudder and not (have & SKID_FUNCTIONS):
+        return "rudder"
+    if skid and not (have & RUDDER_FUNCTIONS):
+        return "skid"
+    return None
+
+
+def describe_servo_functions(functions: dict[int, int]) -> str:
+    """``SERVO1=73 (ThrottleLeft), SERVO3=74 (ThrottleRight)``: the assigned outputs."""
+    parts = [
+        f"SERVO{ch}={fn}" + (f" ({SERVO_FUNCTION_NAMES[fn]})" if fn in SERVO_FUNCTION_NAMES else "")
+        for ch, fn in sorted(functions.items())
+        if fn != 0
+    ]
+    return ", ".join(parts) or "no output assigned"
+
 
 # Streams the daemon steers by, by MAVLink message id.
 STREAMS: dict[str, int] = {
@@ -114,6 +162,12 @@ class Session:
             if d.blocker is not None:
                 log.error("refusing to engage: %s", d.blocker)
                 d.statustext("USV refuses: GCS sysid mismatch", mavlink2.MAV_SEVERITY_ERROR)
+            else:
+                refusal = await self.check_propulsion()
+                if refusal is not None:
+                    d.blocker, short = refusal
+                    log.error("refusing to engage: %s", d.blocker)
+                    d.statustext(f"USV refuses: {short}", mavlink2.MAV_SEVERITY_ERROR)
         await self.request_rates()
         if first and d.hooks.on_ready is not None and not self._ready_announced:
             self._ready_announced = True
@@ -187,6 +241,56 @@ class Session:
             f"the vehicle's {name} is {span} but this daemon's sysid is {ours}; ArduPilot "
             f"ignores RC_CHANNELS_OVERRIDE and MANUAL_CONTROL from other systems. Set "
             f"{name}={ours} on the vehicle, or run with --sysid {low}"
+        )
+
+    async def check_propulsion(self) -> tuple[str, str] | None:
+        """Why engaging is refused because the profile's propulsion is not the vehicle's.
+
+        Reads SERVO1..SERVO16_FUNCTION (PARAM_REQUEST_READ) and compares the kind they make
+        (:func:`propulsion_from_servo_functions`) with the profile's ``propulsion``. Returns
+        (message, short form for STATUSTEXT), or None when they fit or the profile is
+        ``abstract`` (it claims nothing about the actuators).
+        """
+        d = self.d
+        vessel = d.vessel
+        fits = PROPULSION_FITS.get(vessel.propulsion)
+        if fits is None:
+            return None
+        first = await d.requests.param(d.target, "SERVO1_FUNCTION")
+        if first is None:
+            return (
+                f"cannot read SERVO1_FUNCTION from the vehicle, so the profile "
+                f"{vessel.name!r} (propulsion {vessel.propulsion}) cannot be checked against "
+                "its outputs; check the link",
+                "SERVO1_FUNCTION unreadable",
+            )
+        rest = await asyncio.gather(
+            *(
+                d.requests.param(d.target, f"SERVO{ch}_FUNCTION", retries=2)
+                for ch in range(2, SERVO_CHANNELS + 1)
+            )
+        )
+        functions = {1: int(first)}
+        functions.update(
+            {
+                ch: int(v)
+                for ch, v in zip(range(2, SERVO_CHANNELS + 1), rest, strict=True)
+                if v is not None
+            }
+        )
+        kind = propulsion_from_servo_functions(functions)
+        outputs = describe_servo_functions(functions)
+        if kind in fits:
+            log.info("propulsion: the vehicle has %s (%s), as the profile says", kind, outputs)
+            return None
+        has = f"a {kind} boat" if kind is not None else "neither rudder nor skid steering"
+        want = "26 + 70" if fits == ("rudder",) else "73 + 74"
+        return (
+            f"the vehicle's outputs are {outputs}: {has}; but the profile {vessel.name!r} says "
+            f"propulsion {vessel.propulsion} (SERVOn_FUNCTION {want}). Run with a profile "
+            "of the vehicle's propulsion (--vessel, or vessel: in the config), or fix the "
+            "vehicle's SERVOn_FUNCTION",
+            f"vehicle {kind or 'unknown'}, profile {vessel.propulsion}",
         )
 
     async def request_rates(self) -> None:
