@@ -65,10 +65,14 @@ def test_near_rest_the_division_has_a_floor_and_the_law_asks_only_what_the_rudde
 
 def test_the_set_point_encoder_uses_the_speed_for_the_rudder():
     enc = SetpointEncoder("manual-rc", BOAT, 1, 1)
-    slow = enc.command(10.0, 0.2, 5.0, 0.0, 0, u=1.0)
-    fast = enc.command(10.0, 0.2, 5.0, 0.0, 0, u=4.0)
+    tau_r = 0.4 * C  # N m: steer 0.4 at 1 m/s, 0.025 at 4 m/s
+    slow = enc.command(10.0, tau_r, 5.0, 0.0, 0, u=1.0)
+    fast = enc.command(10.0, tau_r, 5.0, 0.0, 0, u=4.0)
     assert slow.msg.chan1_raw - 1500 > fast.msg.chan1_raw - 1500 > 0  # less rudder when fast
-    assert fast.tau_r == pytest.approx(0.2, rel=0.02)  # what the vehicle makes of it
+    assert slow.msg.chan1_raw == 1500 + 200
+    # what the vehicle makes of it: 1512 us, read by Rover as 108/4500 of full steer
+    assert fast.msg.chan1_raw == 1512
+    assert fast.tau_r == pytest.approx(C * 16.0 * 108 / 4500)
 
 
 def test_the_motorboat_profile_matches_sim_sailboat_at_5_m_s():

@@ -263,8 +263,12 @@ OTTER = VesselModel(
 #   yaw:  m33 r_dot = -d33 r + tau_r with (R1) tau_r = c u|u| steer: steady r = c u^2 steer / d33.
 #        Matching r = k u steer, k = 2/1.8 = 1.11 1/m (full steer; small steer gives 1.18), at
 #        u0 gives c / d33 = k / u0. The scale is free: d33 = 1 N m s, so c = 0.222 N m s^2/m^2;
-#        m33 = d33 T with T = 0.05 s (no yaw inertia in the SIM: one 50 Hz loop of lag).
-#        Off u0 the real yaw gain is u0/u times the model's; ki_r takes up the steady part.
+#        m33 = d33 T with T = 0.05 s (no yaw inertia in the SIM: about the autopilot's and the
+#        telemetry's lag). Measured on ArduPilot (manual-rc, Case 2 line): T = 0.02 s left a
+#        slow limit cycle (y_e RMS 0.91 m); d33 = 100 (to shrink the Munk moment (m11 - m22)
+#        u v that a reported v of -0.05 m/s gives) made the law lean on the biased reported
+#        yaw rate through d33 r (mean y_e +1.1 m). Both scales are sensitive to sensor bias.
+#        Off u0 the real yaw gain is u/u0 times the model's; ki_r takes up the steady part.
 #   sway: no sideslip in the SIM: m22 = 2 m11 (the law needs m22 > m11) and d22 = 100 m11,
 #        so v stays below 1 % of u r.
 # Integral action is on (ki_u, ki_r): the model is known to be wrong away from u0.
@@ -272,10 +276,10 @@ ARDUPILOT_MOTORBOAT = VesselModel(
     name="ardupilot-motorboat",
     m11=1.0,  # kg (assumed, see above)
     m22=2.0,  # kg
-    m33=0.05,  # kg m^2
+    m33=0.05,  # kg m^2, d33 x 0.05 s
     d11=2.5,  # N s/m, secant of 0.5 u|u| at 5 m/s
     d22=100.0,  # N s/m
-    d33=1.0,  # N m s
+    d33=1.0,  # N m s (a scale, see above)
     tau_u_max=50.0,  # N, full throttle ahead
     tau_u_min=-50.0,  # N, full astern
     full_scale_tau_u=50.0,  # N
