@@ -267,7 +267,11 @@ OTTER = VesselModel(
 #        telemetry's lag). Measured on ArduPilot (manual-rc, Case 2 line): T = 0.02 s left a
 #        slow limit cycle (y_e RMS 0.91 m); d33 = 100 (to shrink the Munk moment (m11 - m22)
 #        u v that a reported v of -0.05 m/s gives) made the law lean on the biased reported
-#        yaw rate through d33 r (mean y_e +1.1 m). Both scales are sensitive to sensor bias.
+#        yaw rate through d33 r (mean y_e +1.1 m); d33 = 100 with a soft sway (m22 = 2,
+#        d22 = 2) diverged (27 % slow, 15 m off). This hull's law is sensitive to the
+#        reported v (a heading/course offset): the stiff sway model turns v = -0.05 m/s into
+#        a predicted beta_dot, and the model's Munk moment into a yaw-rate bias of the
+#        latency prediction. Not solved: see docs/control.md.
 #        Off u0 the real yaw gain is u/u0 times the model's; ki_r takes up the steady part.
 #   sway: no sideslip in the SIM: m22 = 2 m11 (the law needs m22 > m11) and d22 = 100 m11,
 #        so v stays below 1 % of u r.
