@@ -271,7 +271,9 @@ OTTER = VesselModel(
 #        d22 = 2) diverged (27 % slow, 15 m off). This hull's law is sensitive to the
 #        reported v (a heading/course offset): the stiff sway model turns v = -0.05 m/s into
 #        a predicted beta_dot, and the model's Munk moment into a yaw-rate bias of the
-#        latency prediction. Not solved: see docs/control.md.
+#        latency prediction. A lighter hull model (m11 = 0.1, m22 = 0.2, d22 = 0.2: Munk
+#        and sway couplings 10x weaker) took the mean y_e to -0.007 m but left y_e RMS
+#        0.37 m and the speed 4.9 % slow within the window. Not solved: see docs/control.md.
 #        Off u0 the real yaw gain is u/u0 times the model's; ki_r takes up the steady part.
 #   sway: no sideslip in the SIM: m22 = 2 m11 (the law needs m22 > m11) and d22 = 100 m11,
 #        so v stays below 1 % of u r.
