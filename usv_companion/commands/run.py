@@ -35,6 +35,7 @@ from ..mavlink.setpoints import OUTPUT_MODES
 from ..mission.formats import load_any_mission
 from ..mission.model import Mission
 from ..tlog import TLOG_KEEP, TLOG_PREFIX
+from ..vessel import mission_fit
 from ..vessel_io import load_vessel, vessel_name_for
 
 LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
@@ -302,6 +303,12 @@ def run(args: argparse.Namespace) -> int:
     if warning is not None:
         print(f"usv-companion: warning: {warning}", file=sys.stderr)
     vessel = load_vessel(vessel_name)
+    if mission is not None:  # the boat's profile wins; the mission must fit it (vessel.py)
+        refusal, fit_warning = mission_fit(vessel, mission.vessel, mission.speeds.speeds)
+        if fit_warning is not None:
+            print(f"usv-companion: warning: {fit_warning}", file=sys.stderr)
+        if refusal is not None:
+            raise UsvError(refusal)
     listener = setup_logging(settings.verbose)
     hooks, closers = build_hooks(settings)
     daemon = Daemon(settings, mission, vessel, hooks=hooks)
