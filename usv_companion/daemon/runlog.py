@@ -25,6 +25,7 @@ import time
 
 from ..columns import DAEMON_COLUMNS, LOG_COLUMNS
 from ..errors import UsvError
+from ..logfiles import prune, unique_path
 
 CSV_COLUMNS: tuple[str, ...] = (*LOG_COLUMNS, *DAEMON_COLUMNS)
 MAX_PENDING = 4096  # rows waiting for the writer (about 80 s at 50 Hz)
@@ -127,12 +128,7 @@ def run_log_path(spec: str, start_s: float) -> tuple[str, str | None]:
         root, ext = os.path.splitext(spec)
         base = f"{root}-{stamp}{ext or '.csv'}"
         latest = spec
-    root, ext = os.path.splitext(base)
-    path, n = base, 0
-    while os.path.lexists(path):
-        n += 1
-        path = f"{root}-{n}{ext}"
-    return path, latest
+    return str(unique_path(base)), latest
 
 
 def _family(spec: str) -> tuple[str, str]:
@@ -157,26 +153,8 @@ def rotate_run_logs(
     while both limits hold. Returns the files deleted.
     """
     folder, pattern = _family(spec)
-    found = []
-    for p in glob.glob(os.path.join(glob.escape(folder), pattern)):
-        if os.path.islink(p) or not os.path.isfile(p):
-            continue
-        with contextlib.suppress(OSError):
-            st = os.stat(p)
-            found.append((st.st_mtime, p, st.st_size))
-    found.sort(reverse=True)
-    kept, total, deleted = 0, 0, []
-    for _, p, size in found:
-        if os.path.abspath(p) == os.path.abspath(current):
-            continue
-        if kept + 1 < keep and total + size <= max_bytes:
-            kept += 1
-            total += size
-            continue
-        with contextlib.suppress(OSError):
-            os.remove(p)
-            deleted.append(p)
-    return deleted
+    family = glob.glob(os.path.join(glob.escape(folder), pattern))
+    return [str(p) for p in prune(family, current, keep, max_bytes)]
 
 
 def open_run_log(
