@@ -66,6 +66,30 @@ class Requests:
                 if not pfut.done():
                     pfut.set_result(float(msg.param_value))
 
+    async def _ask(
+        self,
+        table: dict[_K, list[asyncio.Future[_T]]],
+        key: _K,
+        message: Callable[[int], MAVMessage],
+        timeout: float,
+        retries: int,
+    ) -> _T | None:
+        """Send ``message(attempt)`` until the answer filed under ``key`` in ``table`` comes;
+        the answer, or None after ``retries`` timed-out attempts. A timed-out attempt leaves
+        nothing behind in the table."""
+        loop = asyncio.get_running_loop()
+        for attempt in range(retries):
+            fut: asyncio.Future[_T] = loop.create_future()
+            table.setdefault(key, []).append(fut)
+            self._send(message(attempt))
+            try:
+                return await wait_for(self._clock, fut, timeout)
+            except TimeoutError:
+                continue
+            finally:
+                _forget(table, key, fut)
+        return None
+
     async def command(
         self,
         target: tuple[int, int],
@@ -76,20 +100,13 @@ class Requests:
     ) -> int | None:
         """Send a COMMAND_LONG until it is acknowledged; the MAV_RESULT, or None on timeout."""
         p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
-        loop = asyncio.get_running_loop()
-        for attempt in range(retries):
-            fut: asyncio.Future[int] = loop.create_future()
-            self._acks.setdefault(command, []).append(fut)
-            self._send(
-                mavlink2.MAVLink_command_long_message(target[0], target[1], command, attempt, *p)
+
+        def message(attempt: int) -> MAVMessage:  # confirmation = the attempt number
+            return mavlink2.MAVLink_command_long_message(
+                target[0], target[1], command, attempt, *p
             )
-            try:
-                return await wait_for(self._clock, fut, timeout)
-            except TimeoutError:
-                continue
-            finally:
-                _forget(self._acks, command, fut)
-        return None
+
+        return await self._ask(self._acks, command, message, timeout, retries)
 
     async def param(
         self,
@@ -99,22 +116,10 @@ class Requests:
         retries: int = REQUEST_RETRIES,
     ) -> float | None:
         """Read one parameter; None when the vehicle never answers (it does not have it)."""
-        loop = asyncio.get_running_loop()
-        for _ in range(retries):
-            fut: asyncio.Future[float] = loop.create_future()
-            self._params.setdefault(name, []).append(fut)
-            self._send(
-                mavlink2.MAVLink_param_request_read_message(
-                    target[0], target[1], name.encode("ascii"), -1
-                )
-            )
-            try:
-                return await wait_for(self._clock, fut, timeout)
-            except TimeoutError:
-                continue
-            finally:
-                _forget(self._params, name, fut)
-        return None
+        msg = mavlink2.MAVLink_param_request_read_message(
+            target[0], target[1], name.encode("ascii"), -1
+        )
+        return await self._ask(self._params, name, lambda _: msg, timeout, retries)
 
     async def param_set(
         self,
@@ -125,23 +130,11 @@ class Requests:
         retries: int = REQUEST_RETRIES,
     ) -> float | None:
         """PARAM_SET one parameter; the value the vehicle echoes in PARAM_VALUE, or None."""
-        loop = asyncio.get_running_loop()
-        for _ in range(retries):
-            fut: asyncio.Future[float] = loop.create_future()
-            self._params.setdefault(name, []).append(fut)
-            self._send(
-                mavlink2.MAVLink_param_set_message(
-                    target[0],
-                    target[1],
-                    name.encode("ascii"),
-                    float(value),
-                    mavlink2.MAV_PARAM_TYPE_REAL32,
-                )
-            )
-            try:
-                return await wait_for(self._clock, fut, timeout)
-            except TimeoutError:
-                continue
-            finally:
-                _forget(self._params, name, fut)
-        return None
+        msg = mavlink2.MAVLink_param_set_message(
+            target[0],
+            target[1],
+            name.encode("ascii"),
+            float(value),
+            mavlink2.MAV_PARAM_TYPE_REAL32,
+        )
+        return await self._ask(self._params, name, lambda _: msg, timeout, retries)
