@@ -30,6 +30,8 @@ PURE = (
     "usv_companion.speed_governor",
     "usv_companion.allocation",
     "usv_companion.batch",
+    "usv_companion.identify",
+    "usv_companion.manoeuvres",
     "usv_companion.simulate",
     "usv_companion.mission.model",
     "usv_companion.mission.expr",

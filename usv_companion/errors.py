@@ -46,6 +46,10 @@ class ConfigError(SourceError):
     """An invalid daemon configuration file or command-line setting."""
 
 
+class IdentifyError(UsvError, ValueError):
+    """The identification cannot fit the log: too short, no scale fixed, non-physical fit."""
+
+
 class PathError(UsvError, ValueError):
     """A geometrically degenerate or impossible path (zero length, corner too tight, ...)."""
 

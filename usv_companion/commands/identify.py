@@ -1,0 +1,151 @@
+"""``usv-companion identify LOG``: fit the hull model of eq. (2) and the actuators to a logged run,
+and write the result as a vessel profile (``--vessel FILE`` of run, simulate and usv-sitl).
+
+The method is in :mod:`usv_companion.identify`; reading and writing in
+:mod:`usv_companion.identify_io`. docs/identify.md walks a boat owner through it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from ..errors import IdentifyError
+from ..identify import DAMPINGS, KINDS, identify, profile_fields
+from ..identify_io import plot_fit, profile_yaml, read_log, report_text
+from ..vessel_io import load_vessel
+from .outputs import check_output_file, require_matplotlib
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "identify",
+        help="fit the boat's model (masses, damping, thrust, lag) to a log; write a profile",
+        description="Fit the 3-DOF model of eq. (2), the actuator map and a first-order lag to "
+        "a run log CSV or a MAVLink .tlog by short-horizon simulation error, and write the "
+        "result as a vessel profile YAML.",
+    )
+    p.add_argument(
+        "log",
+        help="run log CSV (t, x, y, psi, u, v, r, throttle/steering or tau) or a MAVLink .tlog",
+    )
+    p.add_argument(
+        "--propulsion",
+        choices=KINDS,
+        default="skid",
+        help="actuator model: skid (twin thrusters), steer-throttle (moment "
+        "proportional to steering), rudder (moment ~ u|u| steering); default skid",
+    )
+    p.add_argument(
+        "--prior",
+        default="otter",
+        help="profile the fit starts from, and gives length (default otter)",
+    )
+    p.add_argument(
+        "--log-vessel",
+        help="profile the logged run used, to turn its tau columns back into "
+        "throttle and steering (default: the prior)",
+    )
+    p.add_argument(
+        "--fix",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="hold a parameter (m11, F_fwd, ...); one must fix the scale, e.g. "
+        "--fix m11=90 (mass plus surge added mass, kg) or --fix F_fwd=120 (N)",
+    )
+    p.add_argument(
+        "--thrust-asym",
+        type=float,
+        help="skid: the autopilot's MOT_THST_ASYM (default: fitted as F_fwd/F_rev)",
+    )
+    p.add_argument(
+        "--damping",
+        choices=("auto", *DAMPINGS),
+        default="auto",
+        help="auto: fit both, keep quadratic only where it predicts better",
+    )
+    p.add_argument("--horizon", type=float, default=3.0, help="segment length, s (default 3)")
+    p.add_argument(
+        "--holdout",
+        type=float,
+        default=0.3,
+        help="fraction at the end of the log kept out of the fit (default 0.3)",
+    )
+    p.add_argument("--name", help="profile name (default: the output file's stem)")
+    p.add_argument("--out", metavar="FILE.yaml", help="write the vessel profile")
+    p.add_argument("--plot", metavar="FILE.png", help="plot measured against predicted u, v, r")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=run)
+
+
+def parse_fix(items: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` pairs to a mapping (positive, finite values)."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            val = float(value)
+        except ValueError:
+            val = math.nan
+        if not sep or not name or not math.isfinite(val) or val <= 0:
+            raise IdentifyError(f"--fix {item!r}: expected NAME=VALUE with a positive value")
+        out[name.strip()] = val
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    check_output_file(args.out, "--out")
+    check_output_file(args.plot, "--plot")
+    if args.plot:
+        require_matplotlib("--plot")
+    if not 0.0 <= args.holdout < 0.9:
+        raise IdentifyError(f"--holdout must be in [0, 0.9), got {args.holdout}")
+    if not args.horizon > 0:
+        raise IdentifyError(f"--horizon must be positive, got {args.horizon}")
+    prior = load_vessel(args.prior)
+    log_vessel = load_vessel(args.log_vessel) if args.log_vessel else prior
+    record = read_log(args.log, log_vessel)
+    dampings = DAMPINGS if args.damping == "auto" else (args.damping,)
+    result = identify(
+        record,
+        prior,
+        args.propulsion,
+        dampings,
+        fixed=parse_fix(args.fix),
+        horizon_s=args.horizon,
+        holdout=args.holdout,
+        asymmetry=args.thrust_asym,
+    )
+    name = args.name or (Path(args.out).stem if args.out else "identified")
+    fields = profile_fields(result.model, record, prior, name)
+    if args.out:
+        Path(args.out).write_text(profile_yaml(fields, result))
+    if args.plot:
+        plot_fit(result, record, args.plot)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "model": result.model.kind,
+                    "damping": result.model.damping,
+                    "parameters": {
+                        e.name: {"value": e.value, "low": e.low, "high": e.high, "fixed": e.fixed}
+                        for e in result.estimates
+                    },
+                    "train_rms": dict(zip("uvr", result.train_rms, strict=True)),
+                    "holdout_rms": dict(zip("uvr", result.holdout_rms, strict=True)),
+                    "aic": {f.model.damping: f.aic for f in (result, *result.alternatives)},
+                    "profile": fields,
+                },
+                allow_nan=True,
+            )
+        )
+    else:
+        print(report_text(result))
+        if args.out:
+            print(f"profile written to {args.out}")
+    return 0

@@ -1,0 +1,793 @@
+"""System identification of the 3-DOF hull of eq. (2) and its actuators from a logged run.
+
+The model fitted (Liu et al. 2017, eq. (2), with the damping optionally quadratic, Fossen 2021
+sec. 6.4)::
+
+    m11 u_dot = m22 v r - (d11 + d11q |u|) u + tau_u                             (I1)
+    m22 v_dot = -m11 u r - (d22 + d22q |v|) v
+    m33 r_dot = (m11 - m22) u v - (d33 + d33q |r|) r + tau_r
+
+driven by the normalised commands c = (throttle, steering) in [-1, 1] (RC PWM 1500 +- 500)
+through a first-order actuator lag and an actuator map::
+
+    T_a a_dot = c - a          (discretised exactly for a held input, as sitl.environment)  (I2)
+
+    skid:            left/right = ArduPilot skid mix of (throttle, steering) with
+                     MOT_THST_ASYM = F_fwd / F_rev (usv_companion.allocation.skid_mix);
+                     F = a F_fwd (a >= 0), a F_rev (a < 0) per thruster;
+                     tau_u = F_l + F_r,  tau_r = (F_l - F_r) y                          (I3a)
+    steer-throttle:  tau_u = a_thr F_fwd (a_thr >= 0), a_thr F_rev (a_thr < 0);
+                     tau_r = K_r a_steer                                               (I3b)
+    rudder:          tau_u as steer-throttle;  tau_r = c_r u |u| a_steer               (I3c)
+
+(I3c) is a rudder in the propeller race: its lift grows with u^2, is nil at rest, and the
+moment reverses astern (u |u| < 0). The skid lag acts on the motor outputs, as the SITL's
+servos do.
+
+**Scale.** (I1)-(I3) are homogeneous: multiplying every mass, damping and thrust by the same
+factor leaves the velocities unchanged, so a log determines the parameters only up to one
+scale. One of them must be fixed from outside the log: the mass (weigh the boat; m11 is the
+mass plus the surge added mass, about 5-10 % of it) or the bollard pull (a spring balance on
+the mooring line). The steady state alone gives d11 / F_fwd (u_ss = F_fwd throttle / d11).
+
+**Fit.** Short-horizon simulation error (multiple shooting): the log is cut into segments of
+``horizon_s``; each is simulated from its measured (u, v, r) with the logged commands (the
+actuator state is a function of the commands alone, so it is filtered over the whole log), and
+``scipy.optimize.least_squares`` minimises the simulated-minus-measured velocities, each channel
+divided by its standard deviation::
+
+    J(theta) = sum_seg sum_k sum_{c in u,v,r} ((c_sim - c_meas) / sigma_c)^2           (I4)
+
+over theta = log(parameters) (positive by construction). The covariance at the optimum is
+``s^2 (J^T J)^-1`` with ``s^2 = RSS / (n - p)`` in log space; the 95 % interval of a parameter
+p is ``p exp(+-1.96 sigma_log)``. Segments of the last ``holdout`` fraction of the log are not
+fitted: their short-horizon RMS error is the held-out prediction error. Linear and quadratic
+damping are both fitted and compared by held-out error and by AIC = n ln(RSS/n) + 2 p.
+
+The velocities of the log are over ground: identify in calm water (no current).
+
+Pure: numpy and scipy only, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from . import allocation
+from .errors import IdentifyError, MissingDependencyError
+from .vessel import VesselModel
+
+KINDS: tuple[str, ...] = ("skid", "steer-throttle", "rudder")
+DAMPINGS: tuple[str, ...] = ("linear", "quadratic")
+HULL = ("m11", "m22", "m33", "d11", "d22", "d33")
+QUADRATIC = ("d11q", "d22q", "d33q")
+ACTUATOR: dict[str, tuple[str, ...]] = {
+    "skid": ("F_fwd", "F_rev", "y"),
+    "steer-throttle": ("F_fwd", "F_rev", "K_r"),
+    "rudder": ("F_fwd", "F_rev", "c_r"),
+}
+LAG = "T_a"
+UNITS = {
+    "m11": "kg",
+    "m22": "kg",
+    "m33": "kg m^2",
+    "d11": "N s/m",
+    "d22": "N s/m",
+    "d33": "N m s",
+    "d11q": "N s^2/m^2",
+    "d22q": "N s^2/m^2",
+    "d33q": "N m s^2",
+    "F_fwd": "N",
+    "F_rev": "N",
+    "y": "m",
+    "K_r": "N m",
+    "c_r": "N m s^2/m^2",
+    "T_a": "s",
+}
+LAG_BOUNDS_S = (1e-3, 5.0)  # actuator lag searched in this range (s)
+QUADRATIC_GAIN = 0.05  # held-out improvement a quadratic damping law must bring (-)
+SMOOTH_WINDOW = 9  # samples of the local quadratic fit of the segments' initial states (-)
+SEARCH_FACTOR = 30.0  # each parameter searched within start / 30 .. start * 30 (-)
+WARM_HORIZON_S = 0.5  # horizon of the first, warm-start fit (s)
+Z95 = 1.959964  # two-sided 95 % normal quantile
+
+
+@dataclass(frozen=True)
+class Record:
+    """A run on a uniform time grid: what the identification reads.
+
+    Attributes
+    ----------
+    t : time, s, uniform step.
+    u, v, r : body velocity over ground (m/s, m/s) and yaw rate (rad/s).
+    throttle, steering : commands sent, normalised to [-1, 1] (before any mixer).
+    x, y, psi : pose (m, m, rad), for plots only.
+    valid : False where the log had a gap (no segment spans one).
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    r: np.ndarray
+    throttle: np.ndarray
+    steering: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass(frozen=True)
+class Model:
+    """Parameters of (I1)-(I3): ``params`` maps the names of :data:`UNITS` to values."""
+
+    kind: str
+    damping: str
+    params: Mapping[str, float]
+    asymmetry: float | None = None  # MOT_THST_ASYM of the skid mix; None: F_fwd / F_rev
+
+    def names(self) -> tuple[str, ...]:
+        return model_names(self.kind, self.damping)
+
+
+def model_names(kind: str, damping: str) -> tuple[str, ...]:
+    """The parameter names of a model kind, in fit order."""
+    if kind not in KINDS:
+        raise IdentifyError(f"propulsion must be one of {', '.join(KINDS)}, got {kind!r}")
+    if damping not in DAMPINGS:
+        raise IdentifyError(f"damping must be one of {', '.join(DAMPINGS)}, got {damping!r}")
+    q = QUADRATIC if damping == "quadratic" else ()
+    return (*HULL, *q, *ACTUATOR[kind], LAG)
+
+
+# --- simulation of (I1)-(I3) --------------------------------------------------------------------
+
+
+def lag_filter(command: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
+    """(I2) on a sampled command: a_k = a_{k-1} + (1 - exp(-dt/T)) (c_k - a_{k-1}), a_-1 = 0."""
+    alpha = 1.0 - math.exp(-dt / lag_s) if lag_s > 0 else 1.0
+    out = np.empty_like(command, dtype=float)
+    acc = 0.0
+    beta = 1.0 - alpha
+    # a plain loop: a first-order recursion has no vectorised numpy form without scipy.signal
+    for k, c in enumerate(command.tolist()):
+        acc = beta * acc + alpha * c
+        out[k] = acc
+    return out
+
+
+def _thrust(a: np.ndarray, f_fwd: float, f_rev: float) -> np.ndarray:
+    return np.where(a >= 0.0, a * f_fwd, a * f_rev)
+
+
+_MIX_CACHE: dict[tuple[int, int, float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _skid_outputs(thr: np.ndarray, steer: np.ndarray, asym: float) -> tuple[np.ndarray, np.ndarray]:
+    """allocation.skid_mix over a log; the last few results kept (the fit asks many times)."""
+    key = (hash(thr.tobytes()), hash(steer.tobytes()), float(asym))
+    hit = _MIX_CACHE.get(key)
+    if hit is not None:
+        return hit
+    left = np.empty_like(thr)
+    right = np.empty_like(thr)
+    for k, (a, b) in enumerate(zip(thr.tolist(), steer.tolist(), strict=True)):
+        mix = allocation.skid_mix(a, b, asym)
+        left[k], right[k] = mix.left, mix.right
+    if len(_MIX_CACHE) > 8:
+        _MIX_CACHE.clear()
+    _MIX_CACHE[key] = (left, right)
+    return left, right
+
+
+def actuator_forces(
+    model: Model, throttle: np.ndarray, steering: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(I2)-(I3) on the whole log: (tau_u, tau_r0, steer_u2) per sample.
+
+    The yaw moment is ``tau_r0 + c_r u|u| steer_u2`` (the second term only for a rudder).
+    """
+    p = model.params
+    lag = p[LAG]
+    thr = np.clip(throttle, -1.0, 1.0)
+    steer = np.clip(steering, -1.0, 1.0)
+    if model.kind == "skid":
+        asym = model.asymmetry or max(1.0, p["F_fwd"] / p["F_rev"])
+        left, right = _skid_outputs(thr, steer, asym)
+        fl = _thrust(lag_filter(left, dt, lag), p["F_fwd"], p["F_rev"])
+        fr = _thrust(lag_filter(right, dt, lag), p["F_fwd"], p["F_rev"])
+        return fl + fr, (fl - fr) * p["y"], np.zeros_like(thr)
+    tau_u = _thrust(lag_filter(thr, dt, lag), p["F_fwd"], p["F_rev"])
+    a_steer = lag_filter(steer, dt, lag)
+    if model.kind == "steer-throttle":
+        return tau_u, p["K_r"] * a_steer, np.zeros_like(thr)
+    return tau_u, np.zeros_like(thr), p["c_r"] * a_steer
+
+
+def _accel(
+    hull: tuple[float, ...],
+    u: np.ndarray,
+    v: np.ndarray,
+    r: np.ndarray,
+    tau_u: np.ndarray,
+    tau_r0: np.ndarray,
+    k_rud: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(I1): body accelerations, vectorised over segments."""
+    m11, m22, m33, d11, d22, d33, q11, q22, q33 = hull
+    tau_r = tau_r0 + k_rud * u * np.abs(u)
+    return (
+        (m22 * v * r - (d11 + q11 * np.abs(u)) * u + tau_u) / m11,
+        (-m11 * u * r - (d22 + q22 * np.abs(v)) * v) / m22,
+        ((m11 - m22) * u * v - (d33 + q33 * np.abs(r)) * r + tau_r) / m33,
+    )
+
+
+def _hull(model: Model) -> tuple[float, ...]:
+    p = model.params
+    return tuple(p[n] for n in HULL) + tuple(p.get(n, 0.0) for n in QUADRATIC)
+
+
+_SMOOTH_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def initial_states(record: Record) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The velocities segments start from: the log smoothed by a local quadratic fit.
+
+    A segment that starts from a noisy sample carries that noise through its whole horizon and
+    biases the fit (errors in variables). A Savitzky-Golay filter (``SMOOTH_WINDOW`` samples,
+    degree 2) lowers the noise by about sqrt(window) and is exact on any quadratic in time.
+    """
+    key = id(record)
+    hit = _SMOOTH_CACHE.get(key)
+    if hit is not None and hit[0].shape == record.u.shape:
+        return hit
+    from scipy.signal import savgol_filter
+
+    win = min(SMOOTH_WINDOW, len(record) - (1 - len(record) % 2))
+    out = tuple(
+        savgol_filter(c, win, 2, mode="interp") if win >= 5 else c.copy()
+        for c in (record.u, record.v, record.r)
+    )
+    if len(_SMOOTH_CACHE) > 8:
+        _SMOOTH_CACHE.clear()
+    _SMOOTH_CACHE[key] = out  # type: ignore[assignment]
+    return out  # type: ignore[return-value]
+
+
+def simulate_segments(
+    model: Model,
+    record: Record,
+    starts: np.ndarray,
+    horizon: int,
+    forces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    substeps: int = 2,
+) -> np.ndarray:
+    """Simulate (I1) over ``horizon`` samples from each measured start: shape (3, n_seg, horizon).
+
+    Entry [:, i, k] is the prediction of (u, v, r) at sample ``starts[i] + k + 1``, the commands
+    held (zero-order hold) over each sample interval, RK4 with ``substeps`` steps per sample.
+    """
+    tau_u, tau_r0, k_rud = forces or actuator_forces(
+        model, record.throttle, record.steering, record.dt
+    )
+    hull = _hull(model)
+    u0, v0, r0 = initial_states(record)
+    u, v, r = u0[starts].copy(), v0[starts].copy(), r0[starts].copy()
+    out = np.empty((3, len(starts), horizon))
+    h = record.dt / substeps
+    for k in range(horizon):
+        idx = starts + k
+        tu, tr, kr = tau_u[idx], tau_r0[idx], k_rud[idx]
+        for _ in range(substeps):
+            a1 = _accel(hull, u, v, r, tu, tr, kr)
+            a2 = _accel(
+                hull, u + 0.5 * h * a1[0], v + 0.5 * h * a1[1], r + 0.5 * h * a1[2], tu, tr, kr
+            )
+            a3 = _accel(
+                hull, u + 0.5 * h * a2[0], v + 0.5 * h * a2[1], r + 0.5 * h * a2[2], tu, tr, kr
+            )
+            a4 = _accel(hull, u + h * a3[0], v + h * a3[1], r + h * a3[2], tu, tr, kr)
+            u = u + (h / 6.0) * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
+            v = v + (h / 6.0) * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
+            r = r + (h / 6.0) * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2])
+        out[0, :, k], out[1, :, k], out[2, :, k] = u, v, r
+    return out
+
+
+def simulate_whole(model: Model, record: Record) -> np.ndarray:
+    """(I1) from the first sample over the whole log (one shooting): shape (3, n)."""
+    pred = simulate_segments(model, record, np.array([0]), len(record) - 1)[:, 0, :]
+    first = np.array([[record.u[0]], [record.v[0]], [record.r[0]]])
+    return np.concatenate([first, pred], axis=1)
+
+
+# --- segments and residuals -------------------------------------------------------------------
+
+
+def segment_starts(record: Record, horizon: int, lo: int, hi: int) -> np.ndarray:
+    """Starts of non-overlapping segments of ``horizon`` samples inside [lo, hi), no gaps."""
+    starts = []
+    for s in range(lo, hi - horizon, horizon):
+        if bool(np.all(record.valid[s : s + horizon + 1])):
+            starts.append(s)
+    return np.array(starts, dtype=int)
+
+
+def _measured(record: Record, starts: np.ndarray, horizon: int) -> np.ndarray:
+    idx = starts[:, None] + np.arange(1, horizon + 1)[None, :]
+    return np.stack([record.u[idx], record.v[idx], record.r[idx]])
+
+
+def channel_scales(record: Record) -> np.ndarray:
+    """sigma_c of (I4): each channel's standard deviation, floored so none is zero."""
+    return np.array([max(float(np.std(c)), 1e-3) for c in (record.u, record.v, record.r)])
+
+
+# --- the fit --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted parameter: value and 95 % interval (NaN bounds when not determined)."""
+
+    name: str
+    value: float
+    low: float
+    high: float
+    fixed: bool = False
+
+    @property
+    def half_width_pct(self) -> float:
+        return 100.0 * 0.5 * (self.high - self.low) / self.value if self.value else math.nan
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted model with its statistics."""
+
+    model: Model
+    estimates: tuple[Estimate, ...]
+    train_rms: tuple[float, float, float]  # u, v, r short-horizon RMS error on fitted segments
+    holdout_rms: tuple[float, float, float]  # the same on the held-out segments
+    aic: float
+    n_residuals: int
+    n_free: int
+    horizon_s: float
+    holdout: float
+    cost: float
+    nfev: int
+    holdout_rms_scaled: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    alternatives: tuple[FitResult, ...] = field(default=())
+
+    def holdout_score(self) -> float:
+        """Held-out RMS error, each channel divided by its scale in the log, summed (-)."""
+        return float(sum(self.holdout_rms_scaled))
+
+
+def _rms(err: np.ndarray) -> tuple[float, float, float]:
+    return tuple(float(np.sqrt(np.mean(err[c] ** 2))) for c in range(3))  # type: ignore[return-value]
+
+
+def initial_params(prior: VesselModel, kind: str, damping: str) -> dict[str, float]:
+    """A starting point from a prior profile (the quadratic terms start small)."""
+    p: dict[str, float] = {n: float(getattr(prior, n)) for n in HULL}
+    if damping == "quadratic":
+        p.update(d11q=0.1 * prior.d11, d22q=0.1 * prior.d22, d33q=0.1 * prior.d33)
+    if prior.propulsion == "skid" and prior.thrust_fwd_max_n > 0:
+        f_fwd, f_rev = prior.thrust_fwd_max_n, prior.thrust_rev_max_n or prior.thrust_fwd_max_n
+        y = prior.thruster_y_m or 0.4
+    else:
+        f_fwd = prior.full_scale_tau_u / (2.0 if kind == "skid" else 1.0)
+        f_rev = (-prior.tau_u_min if prior.tau_u_min else prior.full_scale_tau_u) / (
+            2.0 if kind == "skid" else 1.0
+        )
+        y = prior.full_scale_tau_r / prior.full_scale_tau_u
+    if kind == "skid":
+        p.update(F_fwd=f_fwd, F_rev=f_rev, y=y)
+    else:
+        tot_fwd = 2.0 * f_fwd if prior.propulsion == "skid" else f_fwd
+        tot_rev = 2.0 * f_rev if prior.propulsion == "skid" else f_rev
+        p.update(F_fwd=tot_fwd, F_rev=tot_rev)
+        if kind == "steer-throttle":
+            p["K_r"] = prior.full_scale_tau_r
+        else:
+            p["c_r"] = prior.full_scale_tau_r / max(prior.max_speed_m_s or 2.0, 0.5) ** 2
+    p[LAG] = 0.1
+    return p
+
+
+def equation_error_start(
+    record: Record,
+    prior: VesselModel,
+    kind: str,
+    damping: str,
+    fixed: Mapping[str, float],
+    asymmetry: float | None,
+) -> dict[str, float]:
+    """A starting point by linear regression of (I1) divided by the masses (equation error).
+
+    With the velocities smoothed and differentiated (Savitzky-Golay), each row of (I1) is
+    linear in the ratios (m22/m11, d11/m11, F/m11, ...) for a given lag: those are fitted by
+    ``numpy.linalg.lstsq`` for a few lags, the lag with the least residual kept, and the
+    ratios turned into parameters with the fixed scale. Where a ratio does not determine a
+    parameter (m33 when m11 ~ m22: only y/m33 and d33/m33 are seen) the prior's ratio is used.
+    """
+    from scipy.signal import savgol_filter
+
+    dt = record.dt
+    win = min(SMOOTH_WINDOW, len(record) - (1 - len(record) % 2))
+    u, v, r = initial_states(record)
+    du, dv, dr = (
+        savgol_filter(c, win, 2, deriv=1, delta=dt, mode="interp")
+        for c in (record.u, record.v, record.r)
+    )
+    ok = record.valid
+    best: tuple[float, dict[str, float]] | None = None
+    for lag in (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.8, 1.2):
+        # regressors of the actuators: forward and astern parts, moment parts
+        if kind == "skid":
+            asym = asymmetry or (
+                prior.thrust_fwd_max_n / prior.thrust_rev_max_n
+                if prior.propulsion == "skid" and prior.thrust_rev_max_n > 0
+                else 2.0
+            )
+            left, right = _skid_outputs(
+                np.clip(record.throttle, -1, 1), np.clip(record.steering, -1, 1), asym
+            )
+            al, ar = lag_filter(left, dt, lag), lag_filter(right, dt, lag)
+            xp = np.clip(al, 0, None) + np.clip(ar, 0, None)
+            xn = np.clip(al, None, 0) + np.clip(ar, None, 0)
+            mp = np.clip(al, 0, None) - np.clip(ar, 0, None)
+            mn = np.clip(al, None, 0) - np.clip(ar, None, 0)
+            yaw_act = [mp, mn]
+        else:
+            at = lag_filter(np.clip(record.throttle, -1, 1), dt, lag)
+            a_s = lag_filter(np.clip(record.steering, -1, 1), dt, lag)
+            xp, xn = np.clip(at, 0, None), np.clip(at, None, 0)
+            yaw_act = [a_s] if kind == "steer-throttle" else [a_s * u * np.abs(u)]
+        quad = damping == "quadratic"
+        cols_u = [v * r, -u, xp, xn] + ([-u * np.abs(u)] if quad else [])
+        cols_v = [-u * r, -v] + ([-v * np.abs(v)] if quad else [])
+        cols_r = [u * v, -r, *yaw_act] + ([-r * np.abs(r)] if quad else [])
+        sols = []
+        rss = 0.0
+        for cols, y in ((cols_u, du), (cols_v, dv), (cols_r, dr)):
+            a = np.column_stack(cols)[ok]
+            coef, *_ = np.linalg.lstsq(a, y[ok], rcond=None)
+            res = y[ok] - a @ coef
+            rss += float(res @ res) / max(float(np.var(y[ok])), 1e-12)
+            sols.append(coef)
+        if best is None or rss < best[0]:
+            cu, cv, cr = sols
+            m11 = 1.0
+            m22 = cu[0] if cu[0] > 1.05 else prior.m22 / prior.m11
+            if 1.0 / max(cv[0], 1e-9) > 0.5 and abs(1.0 / max(cv[0], 1e-9) - m22) < 0.5 * m22:
+                m22 = 0.5 * (m22 + 1.0 / cv[0])  # both rows see m22/m11: average them
+            e1 = cr[0]
+            m33 = (m11 - m22) / e1 if e1 < 0 else prior.m33 / prior.m11
+            if not 0.05 * prior.m33 / prior.m11 < m33 < 20 * prior.m33 / prior.m11:
+                m33 = prior.m33 / prior.m11
+            p = {
+                "m11": m11,
+                "m22": m22,
+                "m33": m33,
+                "d11": max(cu[1], 1e-3),
+                "d22": max(cv[1] * m22, 1e-3),
+                "d33": max(cr[1] * m33, 1e-3),
+                "F_fwd": max(cu[2], 1e-3),
+                "F_rev": max(cu[3], 1e-3),
+                LAG: lag,
+            }
+            if quad:
+                p.update(
+                    d11q=max(cu[4], 1e-4 * p["d11"]),
+                    d22q=max(cv[2] * m22, 1e-4 * p["d22"]),
+                    d33q=max(cr[-1] * m33, 1e-4 * p["d33"]),
+                )
+            if kind == "skid":
+                # tau_r = y (F_fwd mp + F_rev mn): each coefficient is y F / m33
+                p["y"] = max(cr[2] * m33 / p["F_fwd"], 1e-3)
+            elif kind == "steer-throttle":
+                p["K_r"] = max(cr[2] * m33, 1e-6)
+            else:
+                p["c_r"] = max(cr[2] * m33, 1e-6)
+            best = (rss, p)
+    assert best is not None
+    p = best[1]
+    # the scale: the first fixed parameter that scales
+    for name, value in fixed.items():
+        if name in p and name not in ("y", LAG) and p[name] > 0:
+            k = value / p[name]
+            for n in p:
+                if n not in ("y", LAG):
+                    p[n] *= k
+            break
+    p.update(fixed)
+    return p
+
+
+def fit(
+    record: Record,
+    prior: VesselModel,
+    kind: str,
+    damping: str = "linear",
+    fixed: Mapping[str, float] | None = None,
+    horizon_s: float = 3.0,
+    holdout: float = 0.3,
+    asymmetry: float | None = None,
+    start: Mapping[str, float] | None = None,
+) -> FitResult:
+    """Fit (I1)-(I3) to ``record`` by (I4); see the module docstring.
+
+    Parameters
+    ----------
+    record : the log on a uniform grid.
+    prior : profile that gives the starting point.
+    kind : ``skid``, ``steer-throttle`` or ``rudder``.
+    damping : ``linear`` or ``quadratic``.
+    fixed : parameters held at a given value; at least one of the scale (m11, F_fwd, ...).
+    horizon_s : segment length of the multiple shooting (s).
+    holdout : fraction of the log, at its end, kept out of the fit.
+    asymmetry : MOT_THST_ASYM of a skid boat's mixer; None: F_fwd / F_rev of the model.
+    start : starting values overriding those derived from ``prior``.
+
+    Raises
+    ------
+    IdentifyError
+        When nothing fixes the scale, the log is too short, or the fit is not physical.
+    MissingDependencyError
+        When scipy is not installed (``pip install usv-companion[identify]``).
+    """
+    try:
+        from scipy.optimize import least_squares
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise MissingDependencyError(
+            "identify needs scipy: pip install 'usv-companion[identify]'"
+        ) from None
+    names = model_names(kind, damping)
+    fixed = dict(fixed or {})
+    unknown = sorted(set(fixed) - set(names))
+    if unknown:
+        raise IdentifyError(
+            f"cannot fix {unknown[0]!r}: the {kind} model's parameters are {', '.join(names)}"
+        )
+    scale_names = {"m11", "m22", "m33", "d11", "d22", "d33", "F_fwd", "F_rev", "K_r", "c_r"}
+    if not scale_names & set(fixed):
+        raise IdentifyError(
+            "a log fixes the model only up to one scale: give the mass (--fix m11=KG, the "
+            "mass plus ~5-10 % surge added mass) or the bollard pull (--fix F_fwd=N)"
+        )
+    if start is None:
+        try:
+            p0 = equation_error_start(record, prior, kind, damping, fixed, asymmetry)
+        except (np.linalg.LinAlgError, ValueError, ZeroDivisionError):
+            p0 = initial_params(prior, kind, damping)
+    else:
+        p0 = initial_params(prior, kind, damping)
+        p0.update(start)
+    p0.update(fixed)
+    free = [n for n in names if n not in fixed]
+    horizon = max(2, round(horizon_s / record.dt))
+    n = len(record)
+    split = round(n * (1.0 - holdout))
+    train = segment_starts(record, horizon, 0, split)
+    test = segment_starts(record, horizon, split, n)
+    if len(train) < 4:
+        raise IdentifyError(
+            f"log too short: {len(train)} segments of {horizon_s} s to fit (need >= 4)"
+        )
+    meas_train = _measured(record, train, horizon)
+    scales = channel_scales(record)
+
+    def model_of(theta: np.ndarray) -> Model:
+        params = dict(p0)
+        params.update({nm: float(math.exp(th)) for nm, th in zip(free, theta, strict=True)})
+        return Model(kind, damping, params, asymmetry)
+
+    def residuals(theta: np.ndarray) -> np.ndarray:
+        mdl = model_of(theta)
+        with np.errstate(all="ignore"):
+            pred = simulate_segments(mdl, record, train, horizon)
+        res = (pred - meas_train) / scales[:, None, None]
+        res = np.nan_to_num(res, nan=1e3, posinf=1e3, neginf=-1e3)
+        return np.clip(res, -1e3, 1e3).ravel()
+
+    theta0 = np.array([math.log(p0[nm]) for nm in free])
+    # a box of SEARCH_FACTOR either side of the start keeps the trust region off overflow
+    lo = theta0 - math.log(SEARCH_FACTOR)
+    hi = theta0 + math.log(SEARCH_FACTOR)
+    if LAG in free:
+        j = free.index(LAG)
+        lo[j] = max(lo[j], math.log(LAG_BOUNDS_S[0]))
+        hi[j] = min(hi[j], math.log(LAG_BOUNDS_S[1]))
+        theta0[j] = min(max(theta0[j], lo[j] + 1e-6), hi[j] - 1e-6)
+    if horizon_s > 2.0 * WARM_HORIZON_S:
+        # a short horizon first: its cost is nearly quadratic in theta far from the optimum
+        # (errors have no time to grow), so the long horizon starts in its basin
+        warm = fit(record, prior, kind, damping, fixed, WARM_HORIZON_S, holdout, asymmetry, p0)
+        theta0 = np.array([math.log(warm.model.params[nm]) for nm in free])
+        theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
+    sol = least_squares(
+        residuals,
+        theta0,
+        bounds=(lo, hi),
+        x_scale=1.0,
+        method="trf",
+        max_nfev=200 * (len(free) + 1),
+    )
+    model = model_of(sol.x)
+    res = sol.fun
+    n_res, n_free = res.size, len(free)
+    rss = float(res @ res)
+    s2 = rss / max(1, n_res - n_free)
+    jac = sol.jac
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)
+        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        sig = np.full(n_free, np.nan)
+    estimates = []
+    for nm in names:
+        val = model.params[nm]
+        if nm in fixed:
+            estimates.append(Estimate(nm, val, val, val, fixed=True))
+            continue
+        w = min(Z95 * float(sig[free.index(nm)]), 700.0)  # NaN stays NaN; inf stays finite
+        estimates.append(Estimate(nm, val, val * math.exp(-w), val * math.exp(w)))
+    with np.errstate(all="ignore"):
+        pred_train = simulate_segments(model, record, train, horizon)
+        train_rms = _rms(pred_train - meas_train)
+        if len(test):
+            pred_test = simulate_segments(model, record, test, horizon)
+            holdout_rms = _rms(pred_test - _measured(record, test, horizon))
+        else:
+            holdout_rms = (math.nan, math.nan, math.nan)
+    aic = n_res * math.log(max(rss, 1e-300) / n_res) + 2.0 * n_free
+    return FitResult(
+        model=model,
+        estimates=tuple(estimates),
+        train_rms=train_rms,
+        holdout_rms=holdout_rms,
+        aic=aic,
+        n_residuals=n_res,
+        n_free=n_free,
+        horizon_s=horizon * record.dt,
+        holdout=holdout,
+        cost=float(sol.cost),
+        nfev=int(sol.nfev),
+        holdout_rms_scaled=tuple(float(e / s) for e, s in zip(holdout_rms, scales, strict=True)),  # type: ignore[arg-type]
+    )
+
+
+def identify(
+    record: Record,
+    prior: VesselModel,
+    kind: str,
+    dampings: Sequence[str] = DAMPINGS,
+    **kwargs: Any,
+) -> FitResult:
+    """Fit each damping law in ``dampings`` and keep the simplest that predicts as well.
+
+    A later (richer) law replaces the kept one only when it lowers the held-out error by more
+    than ``QUADRATIC_GAIN`` (5 %) and lowers the AIC too; with no held-out part, AIC alone. The
+    others are kept in ``alternatives`` for the report.
+    """
+    fits = [fit(record, prior, kind, d, **kwargs) for d in dampings]
+    best = fits[0]
+    for f in fits[1:]:  # in order of complexity: a richer law must earn its parameters
+        s_new, s_best = f.holdout_score(), best.holdout_score()
+        if math.isfinite(s_new) and math.isfinite(s_best):
+            better = s_new < (1.0 - QUADRATIC_GAIN) * s_best and f.aic < best.aic
+        else:
+            better = f.aic < best.aic
+        if better:
+            best = f
+    return replace(best, alternatives=tuple(f for f in fits if f is not best))
+
+
+# --- the result as a vessel profile -------------------------------------------------------------
+
+
+def linearised_damping(model: Model, record: Record) -> tuple[float, float, float]:
+    """Linear damping equivalent to (I1) at the log's typical speeds.
+
+    ``d_ii + d_iiq |nu_i|`` at the RMS of that velocity component over the log (for u, the
+    mean speed when moving ahead), the slope of the secant through zero: the law's model (2) is
+    linear.
+    """
+    p = model.params
+    if model.damping == "linear":
+        return p["d11"], p["d22"], p["d33"]
+    ahead = record.u[record.u > 0.1]
+    u_ref = float(np.mean(ahead)) if len(ahead) else float(np.sqrt(np.mean(record.u**2)))
+    v_ref = float(np.sqrt(np.mean(record.v**2)))
+    r_ref = float(np.sqrt(np.mean(record.r**2)))
+    return (
+        p["d11"] + p["d11q"] * u_ref,
+        p["d22"] + p["d22q"] * v_ref,
+        p["d33"] + p["d33q"] * r_ref,
+    )
+
+
+def profile_fields(model: Model, record: Record, prior: VesselModel, name: str) -> dict[str, Any]:
+    """The vessel-profile fields (:class:`usv_companion.vessel.VesselModel`) of a fitted model.
+
+    ``skid`` and ``steer-throttle`` give a profile today's reader loads. ``rudder`` gives
+    :func:`rudder_profile_fields`, for the profile schema with ``propulsion: rudder``.
+    """
+    p = model.params
+    d11, d22, d33 = linearised_damping(model, record)
+    out: dict[str, Any] = {
+        "name": name,
+        "m11": p["m11"],
+        "m22": p["m22"],
+        "m33": p["m33"],
+        "d11": d11,
+        "d22": d22,
+        "d33": d33,
+        "length_m": prior.length_m,
+    }
+    if model.kind == "skid":
+        out.update(
+            propulsion="skid",
+            thruster_y_m=p["y"],
+            thrust_fwd_max_n=p["F_fwd"],
+            thrust_rev_max_n=p["F_rev"],
+            full_scale_tau_u=2.0 * p["F_fwd"],
+            full_scale_tau_r=2.0 * p["F_fwd"] * p["y"],
+            tau_u_max=2.0 * p["F_fwd"],
+            tau_u_min=-2.0 * p["F_rev"],
+            tau_r_max=(p["F_fwd"] + p["F_rev"]) * p["y"],
+        )
+    elif model.kind == "steer-throttle":
+        out.update(
+            propulsion="steer-throttle",
+            full_scale_tau_u=p["F_fwd"],
+            tau_u_max=p["F_fwd"],
+            tau_u_min=-p["F_rev"],
+            full_scale_tau_r=p["K_r"],
+            tau_r_max=p["K_r"],
+        )
+    else:
+        out.update(rudder_profile_fields(model))
+    return out
+
+
+def rudder_profile_fields(model: Model) -> dict[str, Any]:
+    """The keys of the ``propulsion: rudder`` profile schema (issue 12), for a rudder fit.
+
+    ``rudder_moment_coeff`` is N m per (m/s)^2 at full steering (tau_r = coeff u|u| steer),
+    ``thrust_fwd_max_n`` / ``thrust_rev_max_n`` the thrust at full throttle ahead / astern and
+    ``actuator_lag_s`` the first-order lag (I2). The vessel reader of this branch does not know
+    these keys yet: the profile loads once the rudder schema is merged.
+    """
+    p = model.params
+    return {
+        "propulsion": "rudder",
+        "rudder_moment_coeff": p["c_r"],
+        "thrust_fwd_max_n": p["F_fwd"],
+        "thrust_rev_max_n": p["F_rev"],
+        "full_scale_tau_u": p["F_fwd"],
+        "tau_u_max": p["F_fwd"],
+        "tau_u_min": -p["F_rev"],
+        "actuator_lag_s": p[LAG],
+    }
+
+
+def vessel_of(fields: Mapping[str, Any]) -> VesselModel:
+    """A :class:`VesselModel` from :func:`profile_fields` (skid and steer-throttle only)."""
+    known = {k: v for k, v in fields.items() if k in VesselModel.__dataclass_fields__}
+    return VesselModel(**known)
