@@ -32,6 +32,7 @@ PURE = (
     "usv_companion.batch",
     "usv_companion.identify",
     "usv_companion.manoeuvres",
+    "usv_companion.tune",
     "usv_companion.simulate",
     "usv_companion.mission.model",
     "usv_companion.mission.expr",

@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "usv_companion.commands.demo",
     "usv_companion.commands.install_service",
     "usv_companion.commands.identify",
+    "usv_companion.commands.tune",
 )
 
 

@@ -1,0 +1,239 @@
+"""Gain tuning for a vessel profile: Monte Carlo on the batch engine, driven by Optuna.
+
+The gains searched are the backstepping k1, k2, k3 (eq. (9)-(10)) and the improved look-ahead
+l1..l4 (eq. (5), (6), (12)). Each candidate is flown from ``n_starts`` Monte Carlo starts at
+once (:func:`usv_companion.batch.simulate_batch`, vectorised over boats) within the profile's
+actuator limits, each start with its own pose, speed, current and sensor noise. The score of a
+candidate::
+
+    J = 1000 (1 - f_conv) + mean IAE(y_e) / T                                          (T1)
+
+where f_conv is the fraction of starts that converge (|y_e| < 0.1 m from some time to the end,
+``BatchResult.metrics`` settle_s) and IAE/T the mean absolute cross-track error (m) over the run:
+convergence first, then accuracy. Optuna's TPE sampler (seeded) minimises J over log-uniform
+ranges. The Monte Carlo draws are fixed for the whole search (common random numbers), so two
+candidates are compared on the same starts.
+
+``evaluate`` is a plain function of picklable arguments, so a cluster (Dask) can run the
+chunks of a Monte Carlo: ``map_chunks`` takes any ``map`` (builtin, ``Client.map`` + gather).
+
+Pure: numpy (and optuna, imported when tuning), no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .backstepping import BacksteppingGains
+from .batch import BatchConfig, InitialStates, simulate_batch
+from .errors import MissingDependencyError
+from .guidance.los import ImprovedLOS
+from .paths import Path
+from .vessel import VesselModel
+
+# (low, high) of each gain, searched log-uniformly
+SPACE: dict[str, tuple[float, float]] = {
+    "k1": (0.05, 20.0),
+    "k2": (0.05, 40.0),
+    "k3": (0.05, 40.0),
+    "l1": (1.0, 400.0),
+    "l2": (0.05, 5.0),
+    "l3": (0.2, 5.0),
+    "l4": (0.5, 50.0),
+}
+CONVERGENCE_WEIGHT = 1000.0  # weight of a non-converged fraction in (T1) (m)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What each candidate flies: a path at one speed, and the Monte Carlo of its starts."""
+
+    path: Path
+    u_d: float  # desired speed (m/s)
+    vessel: VesselModel
+    duration_s: float
+    starts: tuple[tuple[float, ...], ...]  # (x, y, psi, u, v, r) per start
+    currents: tuple[tuple[float, float], ...]  # (V_n, V_e) per start (m/s)
+    noise: tuple[float, float, float]  # std of position (m), velocity (m/s), heading (rad)
+    seed: int = 0
+    control_dt: float = 0.05
+
+
+def monte_carlo(
+    path: Path,
+    u_d: float,
+    vessel: VesselModel,
+    n: int,
+    seed: int = 0,
+    duration_s: float = 150.0,
+    offset_m: float = 40.0,
+    current_m_s: float = 0.1,
+    noise: tuple[float, float, float] = (0.05, 0.02, 0.005),
+    n_currents: int = 4,
+) -> Scenario:
+    """``n`` starts near the path's start: lateral offset up to ``offset_m`` either side, along
+    offset up to 10 m, heading within +-90 deg of the path, speed 0..u_d, a current of up to
+    ``current_m_s`` in any direction: ``n_currents`` currents drawn, shared in turn by the
+    starts (the batch engine takes one current per batch: each is one vectorised batch)."""
+    rng = np.random.default_rng(seed)
+    x0, y0 = (float(c) for c in path.point(0.0))
+    chi = float(path.tangent(0.0))
+    pool = []
+    for _ in range(max(1, n_currents)):
+        c, d = rng.uniform(0.0, current_m_s), rng.uniform(0.0, 2 * math.pi)
+        pool.append((c * math.cos(d), c * math.sin(d)))
+    starts, currents = [], []
+    for k in range(n):
+        lat = rng.uniform(-offset_m, offset_m)
+        along = rng.uniform(0.0, 10.0)
+        x = x0 + along * math.cos(chi) - lat * math.sin(chi)
+        y = y0 + along * math.sin(chi) + lat * math.cos(chi)
+        psi = chi + rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
+        starts.append((x, y, psi, rng.uniform(0.0, u_d), 0.0, 0.0))
+        currents.append(pool[k % len(pool)])
+    return Scenario(path, u_d, vessel, duration_s, tuple(starts), tuple(currents), noise, seed)
+
+
+def evaluate(scenario: Scenario, gains: dict[str, float], indices: Sequence[int]) -> np.ndarray:
+    """Fly the starts ``indices`` with ``gains``: per start (converged 0/1, IAE/T in m).
+
+    The batch engine takes one current per batch, so the starts are grouped by current.
+    """
+    bg = BacksteppingGains(gains["k1"], gains["k2"], gains["k3"])
+    la = ImprovedLOS(gains["l1"], gains["l2"], gains["l3"], gains["l4"])
+    out = np.zeros((len(indices), 2))
+    sp, sv, sh = scenario.noise
+    groups: dict[tuple[float, float], list[int]] = {}
+    for j, i in enumerate(indices):
+        groups.setdefault(scenario.currents[i], []).append(j)
+    for current, js in groups.items():
+        idx = [indices[j] for j in js]
+        arr = np.array([scenario.starts[i] for i in idx], dtype=float).T
+        init = InitialStates(*(a.copy() for a in arr))
+        rng = np.random.default_rng(scenario.seed * 7919 + idx[0])
+
+        def sensor(_t: float, st: tuple[Any, ...], rng: Any = rng) -> tuple[Any, ...]:
+            x, y, psi, u, v, r = st
+            m = len(x)
+            return (
+                x + rng.normal(0, sp, m),
+                y + rng.normal(0, sp, m),
+                psi + rng.normal(0, sh, m),
+                u + rng.normal(0, sv, m),
+                v + rng.normal(0, sv, m),
+                r,
+            )
+
+        cfg = BatchConfig(
+            duration=scenario.duration_s,
+            control_dt=scenario.control_dt,
+            plant_dt=min(0.05, scenario.control_dt),
+            current_ned=current,
+            log_every=5,
+            log_columns=("x_e", "y_e", "tau_u", "tau_r"),
+        )
+        with np.errstate(all="ignore"):
+            res = simulate_batch(
+                scenario.path, scenario.u_d, scenario.vessel, la, bg, init, cfg, sensor=sensor
+            )
+            met = res.metrics()
+        conv = np.isfinite(met["settle_s"]).astype(float)
+        iae = met["iae_m_s"] / scenario.duration_s
+        iae = np.where(np.isfinite(iae), iae, 1e6)
+        for k, j in enumerate(js):
+            out[j] = (conv[k], iae[k])
+    return out
+
+
+def score(per_start: np.ndarray) -> float:
+    """(T1) from :func:`evaluate`'s rows."""
+    return float(CONVERGENCE_WEIGHT * (1.0 - per_start[:, 0].mean()) + per_start[:, 1].mean())
+
+
+MapFn = Callable[[Callable[..., Any], Sequence[Any], Sequence[Any], Sequence[Any]], list[Any]]
+
+
+def serial_map(fn: Callable[..., Any], *iterables: Sequence[Any]) -> list[Any]:
+    return list(map(fn, *iterables))
+
+
+def map_chunks(
+    scenario: Scenario, gains: dict[str, float], n_chunks: int, map_fn: Any = serial_map
+) -> np.ndarray:
+    """:func:`evaluate` over the Monte Carlo cut into ``n_chunks``, through ``map_fn``."""
+    n = len(scenario.starts)
+    chunks = [list(c) for c in np.array_split(np.arange(n), max(1, min(n_chunks, n))) if len(c)]
+    parts = map_fn(evaluate, [scenario] * len(chunks), [gains] * len(chunks), chunks)
+    return np.concatenate(list(parts), axis=0)
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Chosen gains against the defaults, on the same Monte Carlo."""
+
+    gains: dict[str, float]
+    defaults: dict[str, float]
+    converged: float  # fraction of starts that converge with the chosen gains
+    converged_default: float
+    iae: float  # mean IAE / T (m)
+    iae_default: float
+    trials: int
+
+
+def default_gains(gains: BacksteppingGains, lookahead: ImprovedLOS) -> dict[str, float]:
+    return {
+        "k1": gains.k1,
+        "k2": gains.k2,
+        "k3": gains.k3,
+        "l1": lookahead.l1,
+        "l2": lookahead.l2,
+        "l3": lookahead.l3,
+        "l4": lookahead.l4,
+    }
+
+
+def tune(
+    scenario: Scenario,
+    defaults: dict[str, float],
+    n_trials: int = 40,
+    seed: int = 0,
+    n_chunks: int = 1,
+    map_fn: Any = serial_map,
+    progress: Callable[[int, float], None] | None = None,
+) -> TuneResult:
+    """Minimise (T1) over :data:`SPACE` with Optuna's TPE, starting from ``defaults``."""
+    try:
+        import optuna
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise MissingDependencyError(
+            "tune needs optuna: pip install 'usv-companion[tune]'"
+        ) from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+    def objective(trial: Any) -> float:
+        g = {k: trial.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in SPACE.items()}
+        j = score(map_chunks(scenario, g, n_chunks, map_fn))
+        if progress is not None:
+            progress(trial.number, j)
+        return j
+
+    study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
+    study.enqueue_trial({k: min(max(v, SPACE[k][0]), SPACE[k][1]) for k, v in defaults.items()})
+    study.optimize(objective, n_trials=n_trials)
+    best = dict(study.best_params)
+    chosen = map_chunks(scenario, best, n_chunks, map_fn)
+    base = map_chunks(scenario, defaults, n_chunks, map_fn)
+    return TuneResult(
+        gains=best,
+        defaults=dict(defaults),
+        converged=float(chosen[:, 0].mean()),
+        converged_default=float(base[:, 0].mean()),
+        iae=float(chosen[:, 1].mean()),
+        iae_default=float(base[:, 1].mean()),
+        trials=len(study.trials),
+    )
