@@ -250,9 +250,10 @@ def initial_states(record: Record) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     biases the fit (errors in variables). A Savitzky-Golay filter (``SMOOTH_WINDOW`` samples,
     degree 2) lowers the noise by about sqrt(window) and is exact on any quadratic in time.
     """
-    key = id(record)
+    # keyed by content, not id(): a record freed and another allocated may share an id
+    key = hash((record.u.tobytes(), record.v.tobytes(), record.r.tobytes()))
     hit = _SMOOTH_CACHE.get(key)
-    if hit is not None and hit[0].shape == record.u.shape:
+    if hit is not None:
         return hit
     from scipy.signal import savgol_filter
 
