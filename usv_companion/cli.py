@@ -22,6 +22,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "usv_companion.commands.demo",
     "usv_companion.commands.replay",
     "usv_companion.commands.install_service",
+    "usv_companion.commands.identify",
+    "usv_companion.commands.tune",
 )
 
 
