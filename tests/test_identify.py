@@ -120,6 +120,13 @@ def test_rudder_boat_with_quadratic_damping() -> None:
     assert fields["actuator_lag_s"] == pytest.approx(p["T_a"])
     # linearised at the log's mean speed ahead: more than the linear term alone
     assert fields["d11"] > p["d11"]
+    # the profile a rudder fit writes is one the vessel reader takes (issue 12's schema)
+    from usv_companion.vessel import validate_vessel, vessel_from_mapping
+
+    boat = vessel_from_mapping({k: v for k, v in fields.items() if k != "name"}, "rudder-boat")
+    validate_vessel(boat)
+    assert boat.propulsion == "rudder"
+    assert boat.rudder_moment_coeff == pytest.approx(p["c_r"])
 
 
 def test_cli_writes_a_profile_that_simulate_accepts(tmp_path: Path, capsys) -> None:

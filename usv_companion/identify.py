@@ -726,8 +726,8 @@ def linearised_damping(model: Model, record: Record) -> tuple[float, float, floa
 def profile_fields(model: Model, record: Record, prior: VesselModel, name: str) -> dict[str, Any]:
     """The vessel-profile fields (:class:`usv_companion.vessel.VesselModel`) of a fitted model.
 
-    ``skid`` and ``steer-throttle`` give a profile today's reader loads. ``rudder`` gives
-    :func:`rudder_profile_fields`, for the profile schema with ``propulsion: rudder``.
+    ``skid`` and ``steer-throttle`` give those propulsion kinds; ``rudder`` adds
+    :func:`rudder_profile_fields` (``propulsion: rudder``).
     """
     p = model.params
     d11, d22, d33 = linearised_damping(model, record)
@@ -772,8 +772,7 @@ def rudder_profile_fields(model: Model) -> dict[str, Any]:
 
     ``rudder_moment_coeff`` is N m per (m/s)^2 at full steering (tau_r = coeff u|u| steer),
     ``thrust_fwd_max_n`` / ``thrust_rev_max_n`` the thrust at full throttle ahead / astern and
-    ``actuator_lag_s`` the first-order lag (I2). The vessel reader of this branch does not know
-    these keys yet: the profile loads once the rudder schema is merged.
+    ``actuator_lag_s`` the first-order lag (I2): the schema of :mod:`usv_companion.vessel`.
     """
     p = model.params
     return {
