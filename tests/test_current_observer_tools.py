@@ -1,5 +1,6 @@
 """The current observer as an option of the tools a user runs: ``simulate`` (in process and on
-the command line) and the daemon (``usv-companion run --current-observer``, against usv-sitl).
+the command line) and the daemon (``usv-companion run --current-observer``, against usv-sitl's
+own vehicle code, in process on fake time).
 
 The scenario: the Otter on a straight line at 1.5 m/s in a 0.3 m/s current across it. The law
 fed with ground velocity holds a steady cross-track offset (about 2 m); with the observer's
@@ -8,7 +9,7 @@ estimate the offset goes.
 
 from __future__ import annotations
 
-import contextlib
+import asyncio
 import csv
 import json
 import math
@@ -20,7 +21,9 @@ import numpy as np
 import pytest
 
 from sitl.environment import current_ned
-from tests.support.companion import Rig, companion_rig
+from tests.support.companion import truth_of
+from tests.support.fake_rig import FakeRig, run_fake
+from tests.support.fake_sitl import sitl_vehicle
 from usv_companion.config import merge_settings
 from usv_companion.errors import ConfigError
 from usv_companion.mission.loader import load_mission
@@ -132,47 +135,45 @@ def test_the_daemon_refuses_the_observer_in_guided_rate() -> None:
         merge_settings({}, {**base, "output": "guided-rate"})
 
 
-# ----------------------------------------------------------------------------- loopback
+# ------------------------------------------------------------------ the daemon, on fake time
 
 FOLLOW_S = 25.0  # from engagement (s): the observer has learnt the current by then
 TAIL_S = 3.0  # the cross-track error is measured over the last TAIL_S seconds
+STOP_TIMEOUT_S = 10.0  # real seconds the service may take to stop
 
 
-@pytest.mark.loopback
-@pytest.mark.slow
 def test_the_daemon_learns_the_current_and_holds_the_line_closer_with_it(
     line_file: Path, tmp_path: Path
 ) -> None:
-    """Both runs side by side (real time, 50 Hz, manual-rc): usv-sitl in 0.3 m/s at 135 deg."""
+    """Both runs (50 Hz, manual-rc) against usv-sitl's own vehicle in 0.3 m/s at 135 deg, in
+    process on fake time (:mod:`tests.support.fake_sitl`): the daemon's service and the SITL
+    server tick on one fake clock; the log and the JSON report are the daemon's own files."""
+    mission = load_mission(line_file)
     logs = {k: tmp_path / f"{k}.csv" for k in ("plain", "observer")}
     reports = {k: tmp_path / f"{k}.json" for k in ("plain", "observer")}
     tails: dict[str, float] = {}
-    with contextlib.ExitStack() as stack:
-        rigs: dict[str, Rig] = {}
-        for key, extra in (("plain", ()), ("observer", ("--current-observer",))):
-            rigs[key] = stack.enter_context(
-                companion_rig(
-                    line_file,
-                    "--auto-engage",
-                    "--output",
-                    "manual-rc",
-                    "--log",
-                    str(logs[key]),
-                    "--report-json",
-                    str(reports[key]),
-                    *extra,
-                    sitl_args=("--current", CURRENT_ARG),
-                    vessel="otter",
-                )
-            )
-        t0 = {key: rig.wait_engaged() for key, rig in rigs.items()}
-        for key, rig in rigs.items():
-            rig.wait_until(t0[key] + FOLLOW_S)
-            truth = rig.truth(after=t0[key])
+    for key, observer in (("plain", False), ("observer", True)):
+
+        async def scenario(rig: FakeRig, key: str = key) -> None:
+            t0 = await rig.wait_engaged()
+            await rig.run_until(t0 + FOLLOW_S)
+            truth = truth_of(mission, rig.vehicle.seen("GLOBAL_POSITION_INT", after=t0))
             tail = truth.t > truth.t[-1] - TAIL_S
             tails[key] = float(np.sqrt(np.mean(truth.y_e[tail] ** 2)))
-        for rig in rigs.values():
-            assert rig.daemon.terminate() == 0
+            rig.daemon.request_stop("test over")  # as SIGTERM does
+            assert await asyncio.wait_for(asyncio.shield(rig.task), STOP_TIMEOUT_S) == 0
+
+        run_fake(
+            line_file,
+            scenario,
+            vehicle=sitl_vehicle("--current", CURRENT_ARG, vessel="otter"),
+            vessel="otter",
+            auto_engage=True,
+            output="manual-rc",
+            log=str(logs[key]),
+            report_json=str(reports[key]),
+            current_observer=observer,
+        )
     plain, observed = (json.loads(reports[k].read_text()) for k in ("plain", "observer"))
     assert plain["current_estimate_m_s"] is None
     est = observed["current_estimate_m_s"]

@@ -1,5 +1,9 @@
 """The daemon against usv-sitl over real UDP on 127.0.0.1: does the boat follow the path?
 
+The paper's Case 1, the guided-rate Otter route and Case 2 again run on fake time against the
+same SITL code in process (``tests/test_daemon_follow.py``); these keep real processes and
+sockets for the manual-rc (Case 2) and the guided-rate paths.
+
 Errors are measured from the SITL's own telemetry as it passed the relay (the cross-track
 distance of the reported position to the path), never from the daemon's belief. Time zero is
 the first set-point the daemon sent. Everything runs in real time at 50 Hz.
@@ -12,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.support.companion import CASE1, CASE2, companion_rig
+from tests.support.companion import CASE2, companion_rig
 from usv_companion.mission.loader import load_mission
 from usv_companion.simulate import SimConfig, settle_time, simulate
 from usv_companion.vessel_io import load_vessel
@@ -51,12 +55,6 @@ def test_paper_case2_line_settles_within_one_and_a_half_simulated_settle_times()
     assert err[t > t[-1] - 2.0].max() < 0.05  # and stays close: the last 2 s
 
 
-def test_paper_case1_circle_settles_within_one_and_a_half_simulated_settle_times() -> None:
-    expected, settled, t, err = follow(CASE1, extra_s=3.0)
-    assert settled <= 1.5 * expected, (settled, expected)
-    assert err[t > t[-1] - 2.0].max() < 0.05
-
-
 # A waypoint route for the Otter with 5 m corner arcs, at 1.5 m/s, followed in GUIDED with speed and
 # yaw-rate targets: the autopilot's own speed and turn-rate loops do the rest.
 OTTER_ROUTE = """\
@@ -79,23 +77,25 @@ GUIDED_CONVERGE_S = 12.0  # from engagement, the boat is on the route after this
 GUIDED_BOUND_M = 0.15  # |y_e| bound from then on, corners included (m)
 
 
-def test_guided_rate_on_the_otter_follows_a_waypoint_route_within_the_bound(
+GUIDED_UDP_S = 8.0  # how long the real-process guided-rate run follows the route (s)
+
+
+def test_guided_rate_set_points_reach_the_sitl_over_udp_and_move_the_otter(
     tmp_path: Path,
 ) -> None:
+    """The guided-rate path over real processes and UDP (the full route and its bound are on fake
+    time in ``tests/test_daemon_follow.py``): SET_POSITION_TARGET_LOCAL_NED at 50 Hz with the
+    mission's speed reach the SITL through the relay, and its telemetry shows the boat going."""
     route = tmp_path / "otter-route.yaml"
     route.write_text(OTTER_ROUTE, encoding="utf-8")
     with companion_rig(route, "--auto-engage", "--output", "guided-rate", vessel="otter") as rig:
         t0 = rig.wait_engaged()
-        t_done, _ = rig.daemon.wait_for_line("-> DONE", timeout=70.0)
+        rig.wait_until(t0 + GUIDED_UDP_S)
         truth = rig.truth(after=t0)
         sent = rig.relay.messages("to_vehicle", "SET_POSITION_TARGET_LOCAL_NED", after=t0)
         assert rig.daemon.terminate() == 0
-    t = truth.t - t0
-    on_route = (t > GUIDED_CONVERGE_S) & (truth.t < t_done)
-    assert on_route.sum() > 40 * 20  # at least 20 s of telemetry on the route
-    worst = float(np.abs(truth.y_e[on_route]).max())
-    assert worst < GUIDED_BOUND_M, f"max |y_e| on the route {worst:.3f} m"
-    # the set-points are body-frame speed + yaw rate, with the mission's speed
-    assert len(sent) > 50 * 20
+    assert len(sent) > 40 * GUIDED_UDP_S  # 50 Hz, with room for a loaded machine
     assert max(s.msg.vx for s in sent) == pytest.approx(1.5)
-    assert max(abs(s.msg.yaw_rate) for s in sent) > 0.1  # it turned through the corners
+    assert max(abs(s.msg.yaw_rate) for s in sent) > 0.0
+    moved = float(np.hypot(truth.x[-1] - truth.x[0], truth.y[-1] - truth.y[0]))
+    assert moved > 3.0, f"the Otter moved {moved:.2f} m in {GUIDED_UDP_S} s"

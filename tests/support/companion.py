@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -78,16 +79,22 @@ class Rig:
         )
 
     def truth(self, after: float = 0.0) -> Truth:
-        frame = LocalFrame(*(self.mission.origin or (0.0, 0.0)))
         gpi = self.relay.messages("from_vehicle", "GLOBAL_POSITION_INT", after)
-        t = np.array([s.t for s in gpi])
-        lat = np.array([s.msg.lat * 1e-7 for s in gpi])
-        lon = np.array([s.msg.lon * 1e-7 for s in gpi])
-        x, y = frame.to_local(lat, lon)
-        x = np.atleast_1d(np.asarray(x, dtype=float))
-        y = np.atleast_1d(np.asarray(y, dtype=float))
-        y_e = np.array([cross_track(self.mission, a, b) for a, b in zip(x, y, strict=True)])
-        return Truth(t, x, y, y_e)
+        return truth_of(self.mission, gpi)
+
+
+def truth_of(mission: Mission, gpi: Sequence[Any]) -> Truth:
+    """Ground truth from the vehicle's GLOBAL_POSITION_INT messages (each with ``.t``, ``.msg``):
+    the relay's record here, the in-process SITL's in :mod:`tests.support.fake_sitl`."""
+    frame = LocalFrame(*(mission.origin or (0.0, 0.0)))
+    t = np.array([s.t for s in gpi])
+    lat = np.array([s.msg.lat * 1e-7 for s in gpi])
+    lon = np.array([s.msg.lon * 1e-7 for s in gpi])
+    x, y = frame.to_local(lat, lon)
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    y = np.atleast_1d(np.asarray(y, dtype=float))
+    y_e = np.array([cross_track(mission, a, b) for a, b in zip(x, y, strict=True)])
+    return Truth(t, x, y, y_e)
 
 
 def cross_track(mission: Mission, x: float, y: float) -> float:

@@ -27,6 +27,7 @@ from usv_companion.config import merge_settings
 from usv_companion.daemon import Daemon, DaemonHooks
 from usv_companion.mission.items import mission_to_items
 from usv_companion.mission.loader import load_mission
+from usv_companion.mission.model import Mission
 from usv_companion.vessel_io import load_vessel
 
 STEP_S = 0.005  # fake time between checks of a waited-for condition (s)
@@ -46,7 +47,7 @@ class _Lines(logging.Handler):
 @dataclass
 class FakeRig:
     clock: FakeClock
-    vehicle: FakeVehicle
+    vehicle: Any  # a FakeVehicle, or a tests.support.fake_sitl.SitlVehicle
     daemon: Daemon
     task: asyncio.Task[int]
     _log: _Lines
@@ -67,8 +68,14 @@ class FakeRig:
 
     # ------------------------------------------------------------------ waiting on fake time
 
-    async def within(self, limit_s: float, cond: Callable[[], Any], what: str) -> Any:
-        """Advance fake time until ``cond()`` is truthy (its value), at most ``limit_s``."""
+    async def within(
+        self, limit_s: float, cond: Callable[[], Any], what: str, step_s: float = STEP_S
+    ) -> Any:
+        """Advance fake time until ``cond()`` is truthy (its value), at most ``limit_s``.
+
+        ``cond`` is checked every ``step_s`` of fake time: a coarser step costs less real time
+        where the condition carries its own time stamp (a log line, a received message).
+        """
         end = self.clock.now() + limit_s
         while True:
             got = cond()
@@ -82,11 +89,15 @@ class FakeRig:
                     f"no {what} within {limit_s} s of fake time; log:\n"
                     + "\n".join(line for _, line in self._log.lines[-60:])
                 )
-            await self.clock.advance(STEP_S)
+            await self.clock.advance(min(step_s, max(0.0, end - self.clock.now())))
 
-    async def wait_for_line(self, text: str, limit_s: float, start: int = 0) -> tuple[float, str]:
+    async def wait_for_line(
+        self, text: str, limit_s: float, start: int = 0, step_s: float = STEP_S
+    ) -> tuple[float, str]:
         """(fake time, line) of the first log line from ``start`` containing ``text``."""
-        return await self.within(limit_s, lambda: self._find_line(text, start), repr(text))
+        return await self.within(
+            limit_s, lambda: self._find_line(text, start), repr(text), step_s=step_s
+        )
 
     async def wait_for(
         self, pred: Callable[[Any], bool], limit_s: float, after: float, what: str, sent=False
@@ -103,7 +114,10 @@ class FakeRig:
         """Fake time of the first set-point the vehicle received after the daemon engaged."""
         t_log, _ = await self.wait_for_line("-> ENGAGED", limit_s)
         seen = await self.wait_for(
-            lambda m: m.get_type() in ("RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL"),
+            lambda m: (
+                m.get_type()
+                in ("RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL", "SET_POSITION_TARGET_LOCAL_NED")
+            ),
             5.0,
             after=t_log - 1.0,
             what="set-point",
@@ -119,16 +133,21 @@ def run_fake(
     scenario: Callable[[FakeRig], Coroutine[Any, Any, None]],
     vehicle_speed_m_s: float = 0.0,
     from_vehicle: bool = False,
+    vehicle: Callable[[FakeClock, Mission], Any] | None = None,
+    vessel: str | None = None,
     **settings: Any,
 ) -> FakeRig:
     """Run ``scenario`` against a daemon with ``settings`` on fake time; stop it after.
 
     ``from_vehicle``: the mission is stored on the vehicle and the daemon runs with
     ``--mission vehicle`` (it downloads it); otherwise the daemon reads ``mission_file``.
+    ``vehicle``: builds the vehicle from the clock and the mission (e.g.
+    :func:`tests.support.fake_sitl.sitl_vehicle`, the real SITL); a :class:`FakeVehicle` if None.
+    ``vessel``: the daemon's vessel profile (``--vessel``); the mission's if None.
     """
     clock = FakeClock()
     mission = load_mission(mission_file)
-    vessel = load_vessel(mission.vessel or "cybership2-paper")
+    vessel_model = load_vessel(vessel or mission.vessel or "cybership2-paper")
     cfg = merge_settings(
         {},
         {
@@ -138,23 +157,27 @@ def run_fake(
         },
     )
     st = mission.initial
-    vehicle = FakeVehicle(
-        clock,
-        mission.origin or (0.0, 0.0),
-        x=st.x if st else 0.0,
-        y=st.y if st else 0.0,
-        psi=st.psi if st else 0.0,
-        speed_m_s=vehicle_speed_m_s,
-    )
-    if from_vehicle:
-        vehicle.store_mission(mission_to_items(mission).items)
+    if vehicle is None:
+        fake = FakeVehicle(
+            clock,
+            mission.origin or (0.0, 0.0),
+            x=st.x if st else 0.0,
+            y=st.y if st else 0.0,
+            psi=st.psi if st else 0.0,
+            speed_m_s=vehicle_speed_m_s,
+        )
+        if from_vehicle:
+            fake.store_mission(mission_to_items(mission).items)
+        the_vehicle: Any = fake
+    else:
+        the_vehicle = vehicle(clock, mission)
     daemon = Daemon(
         cfg,
         None if from_vehicle else mission,
-        vessel,
+        vessel_model,
         clock=clock,
         hooks=DaemonHooks(),
-        link_factory=vehicle.link_factory,
+        link_factory=the_vehicle.link_factory,
     )
     handler = _Lines(clock)
     logger = logging.getLogger("usv_companion")
@@ -166,7 +189,7 @@ def run_fake(
     async def main() -> None:
         nonlocal rig
         task = asyncio.create_task(daemon.run())
-        rig = FakeRig(clock, vehicle, daemon, task, handler)
+        rig = FakeRig(clock, the_vehicle, daemon, task, handler)
         try:
             await scenario(rig)
         finally:
