@@ -349,3 +349,16 @@ def test_any_vehicle_mission_becomes_a_valid_mission_or_a_named_error(items):
         return
     result = check_mission_text(document_to_yaml(doc), "converted.yaml")
     assert result.errors == ()  # what converts also validates
+
+
+def test_home_one_waypoint_and_a_jump_to_it_loops_back_home() -> None:
+    """Found by the property test above: with home taken as the start of a one-waypoint
+    mission, a DO_JUMP loop must close back to home, not to the waypoint."""
+    items = [
+        MissionItem(0, 16, 0, x=634389000, y=103990000),
+        MissionItem(1, 16, 0, x=634389000, y=103990011),
+        MissionItem(2, 177, 2, 1.0, x=634389000, y=103990000),
+    ]
+    doc = items_to_document(items, smoothing=0.5)
+    assert check_mission_text(document_to_yaml(doc), "converted.yaml").errors == ()
+    assert doc.data["legs"][-1] == {"line": {"to": [63.4389, 10.399]}}

@@ -40,6 +40,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from ..errors import MissionError
 from . import geometry
 from .geodesy import LocalFrame, great_circle_m
+from .legs import GAP_TOL_M
 from .model import Mission
 
 NAV_WAYPOINT = mavlink2.MAV_CMD_NAV_WAYPOINT  # 16
@@ -430,6 +431,7 @@ def items_to_document(
         # Rover drives from home to the waypoint (and back on RTL), so the path does too
         home_p = [home.lat_deg, home.lon_deg]
         legs.append(_leg("line", {"from": home_p, "to": last}, run_speed, None))
+        first_point = home_p  # the path starts there now (a loop closes back to it)
         notes.append(
             "one waypoint only: the path starts at home (item 0), from where the vehicle "
             "drives to it"
@@ -452,8 +454,10 @@ def items_to_document(
     if end == "loop" and first_point is not None and last is not None:
         a = frame.to_local(*first_point)
         b = frame.to_local(*last)
-        if math.dist(a, b) > 0.05:
-            # close the loop explicitly: a straight line back to the first point
+        if math.dist(a, b) > 0.5 * GAP_TOL_M:
+            # close the loop explicitly: a straight line back to the first point. Half the
+            # loader's gap tolerance: a gap near the tolerance, measured here on the items and
+            # there on the written YAML's path, must not fall on different sides of it
             legs.append(_leg("line", {"to": first_point}, None, None))
     defaults: dict[str, Any] = {"speed": _num(base_speed)}
     doc: dict[str, Any] = {"usv_mission": 1, "name": name, "frame": "global", "origin": origin}
