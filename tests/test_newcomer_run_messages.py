@@ -128,6 +128,8 @@ def test_a_vehicle_far_from_the_mission_is_named_with_its_great_circle_distance(
 
 def test_engaging_logs_where_on_the_path_it_starts_without_none() -> None:
     async def scenario(rig: FakeRig) -> None:
+        # tight-corners is the Otter's mission: a skid boat (SERVO1/3 throttle left/right)
+        rig.vehicle.params.update({"SERVO1_FUNCTION": 73.0, "SERVO3_FUNCTION": 74.0})
         await rig.wait_engaged()
         _, line = await rig.wait_for_line("following tight-corners from", 5.0)
         assert line == "following tight-corners from the nearest point of the path"

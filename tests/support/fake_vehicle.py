@@ -160,7 +160,14 @@ class FakeVehicle:
         self.x, self.y, self.psi, self.speed = x, y, psi, speed_m_s
         self.mode = mavlink2.ROVER_MODE_HOLD
         self.armed = False
-        self.params: dict[str, float] = {"MAV_GCS_SYSID": 255.0, "MAV_GCS_SYSID_HI": 0.0}
+        # ArduPilot Rover's defaults: SERVO1 ground steering, SERVO3 throttle (a rudder boat);
+        # a test of a skid boat sets 73/74 (libraries/SRV_Channel/SRV_Channel.h)
+        self.params: dict[str, float] = {
+            "MAV_GCS_SYSID": 255.0,
+            "MAV_GCS_SYSID_HI": 0.0,
+            "SERVO1_FUNCTION": 26.0,
+            "SERVO3_FUNCTION": 70.0,
+        }
         self.intervals_s: dict[int, float] = {}  # message id -> period (s)
         self.cut = False  # drop everything both ways
         self.drop_types: set[str] = set()  # message types the vehicle's link loses (one stream)
