@@ -119,6 +119,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=30.0, help="measured window (s)")
     ap.add_argument("--baseline", type=float, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--daemon-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="an extra argument for usv-companion run (repeat), e.g. --daemon-arg=--no-tlog",
+    )
     args = ap.parse_args()
     if args.baseline is not None:
         baseline(args.baseline)
@@ -128,7 +135,8 @@ def main() -> None:
         report = Path(tmp) / "report.json"
         daemon = spawn(
             [sys.executable, "-m", "usv_companion.cli", "run", "--connect", "udpin:127.0.0.1:0",
-             "--mission", str(mission), "--auto-engage", "--report-json", str(report)]
+             "--mission", str(mission), "--auto-engage", "--report-json", str(report),
+             *args.daemon_arg]
         )  # fmt: skip
         procs = [daemon]
         try:

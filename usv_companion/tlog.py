@@ -6,24 +6,27 @@ epoch, then the raw frame bytes (MAVLink 1 or 2, signature included), nothing el
 ``mavutil.mavlink_connection("x.tlog")`` reads it back (its ``mavlogfile`` takes the 8 bytes as
 ``>Q`` and sets ``msg._timestamp``), and so do MAVExplorer and UAV Log Viewer.
 
-Writing never blocks the event loop: :meth:`TlogWriter.record` stamps the frame and puts it on
-a bounded queue; a thread writes it. When ``max_pending`` frames are waiting (a stalled disk),
-new frames are dropped and counted. Files are named by start time and rotated by
+Writing never blocks the event loop: :meth:`TlogWriter.record` stamps the frame and appends it
+to a bounded deque; a thread takes what has gathered every ``FLUSH_S`` and writes it in one
+call (waking a thread for every frame cost about 1.5 % of a core at 50 Hz: benchmarks/
+bench_daemon.py). When ``max_pending`` frames are waiting (a stalled disk), new frames are
+dropped and counted. Files are named by start time and rotated by
 :mod:`usv_companion.logfiles`.
 """
 
 from __future__ import annotations
 
-import queue
 import struct
 import threading
 import time
+from collections import deque
 
 from .errors import UsvError
 
 __all__ = ["TLOG_KEEP", "TLOG_PREFIX", "TlogWriter", "stamp"]
 
 MAX_PENDING = 8192  # frames waiting for the writer (about 30 s of a busy 50 Hz link)
+FLUSH_S = 0.25  # the writer thread writes what has gathered this often (s)
 TLOG_KEEP = 20  # default-named .tlog files kept in their directory (newest)
 TLOG_PREFIX = "usv"  # default names: usv-YYYYmmdd-HHMMSS.tlog (usv_companion.logfiles)
 _STAMP = struct.Struct(">Q")
@@ -50,7 +53,8 @@ class TlogWriter:
             self._file = open(path, "wb")  # noqa: SIM115 - closed by the writer thread
         except OSError as exc:
             raise UsvError(f"cannot write the tlog {path}: {exc.strerror}") from None
-        self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+        self._pending: deque[bytes] = deque()  # append and popleft are thread-safe
+        self._stop = threading.Event()
         self.frames = 0  # frames accepted
         self.written = 0  # frames written (only the writer thread changes it)
         self.dropped = 0  # frames refused because max_pending were waiting
@@ -60,34 +64,40 @@ class TlogWriter:
         self._thread.start()
 
     def record(self, frame: bytes) -> None:
-        """Queue one frame, stamped now (wall clock); never blocks."""
+        """Keep one frame, stamped now (wall clock); never blocks."""
         if self._closed:
             return
-        if self.frames - self.written >= self.max_pending:
+        if len(self._pending) >= self.max_pending:
             self.dropped += 1
             return
-        self._queue.put(stamp(time.time_ns() // 1000, bytes(frame)))
+        self._pending.append(stamp(time.time_ns() // 1000, bytes(frame)))
         self.frames += 1
 
+    def _write_pending(self) -> None:
+        pending = self._pending
+        batch = [pending.popleft() for _ in range(len(pending))]
+        if not batch:
+            return
+        data = b"".join(batch)
+        try:
+            self._file.write(data)
+        except OSError:
+            self.dropped += len(batch)
+            return
+        self.bytes += len(data)
+        self.written += len(batch)
+
     def _run(self) -> None:
-        fh = self._file
-        while True:
-            rec = self._queue.get()
-            if rec is None:
-                break
-            try:
-                fh.write(rec)
-            except OSError:
-                self.dropped += 1
-            self.bytes += len(rec)
-            self.written += 1
-        fh.flush()
-        fh.close()
+        while not self._stop.wait(FLUSH_S):
+            self._write_pending()
+        self._write_pending()
+        self._file.flush()
+        self._file.close()
 
     def close(self, timeout: float = 1.0) -> None:
         """Write what is queued (at most ``timeout`` s) and close the file (idempotent)."""
         if self._closed:
             return
         self._closed = True
-        self._queue.put(None)
+        self._stop.set()
         self._thread.join(timeout)
