@@ -122,21 +122,7 @@ class Path(ABC):
         i = int(np.argmin(d2))
         step = self.length / (n - 1)
         lo, hi = max(s_grid[i] - step, 0.0), min(s_grid[i] + step, self.length)
-        s = float(s_grid[i])
-        for _ in range(20):
-            p = self.eval(s)
-            dx, dy = x - p.x, y - p.y
-            c, sn = math.cos(p.phi), math.sin(p.phi)
-            f = -(dx * c + dy * sn)
-            fp = 1.0 - p.K * (-dx * sn + dy * c)
-            if fp <= 1e-9:
-                break
-            s_new = min(max(s - f / fp, lo), hi)
-            if abs(s_new - s) < 1e-12:
-                s = s_new
-                break
-            s = s_new
-        return s
+        return self._refine_projection(x, y, float(s_grid[i]), lo, hi)
 
     def project_near(self, x: float, y: float, s_hint: float, window_m: float) -> float:
         """Arc length of the point nearest to (x, y) within ``[s_hint - w, s_hint + w]``.
