@@ -19,13 +19,13 @@ from tests.support.ardupilot import (
     HOME_LAT_DEG,
     HOME_LON_DEG,
     PORT_SERIAL0,
-    REPO_ROOT,
     ArduPilotSitl,
     ardupilot_sitl,
     read_param,
     request_interval,
     wait_message,
 )
+from tests.support.daemon_proc import REPO_ROOT
 
 __all__ = ["ardupilot_sitl"]  # the fixture, imported for pytest
 

@@ -38,7 +38,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -50,7 +49,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from tests.support.daemon_proc import REPO_ROOT, DaemonProcess
+from tests.support.daemon_proc import DaemonProcess, start_daemon
 
 ENV_VAR = "ARDUPILOT_SITL"
 HOME = "63.4389,10.3990,0,0"
@@ -250,27 +249,10 @@ class ArduPilotSitl:
         return proc
 
     def run_daemon(self, *args: str) -> DaemonProcess:
-        """``usv-companion run ARGS`` in this namespace, its log read as in daemon_proc."""
-        env = dict(os.environ)
-        env["PYTHONUNBUFFERED"] = "1"
-        env["PYTHONPATH"] = os.pathsep.join(
-            p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p
-        )
-        env.pop("NOTIFY_SOCKET", None)
-        proc = self.popen(
-            [sys.executable, "-m", "usv_companion.cli", "run", *args],
-            cwd=str(REPO_ROOT),
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env,
-        )
-        d = DaemonProcess(proc)
-        for stream, into in ((proc.stderr, d._lines), (proc.stdout, d._out)):
-            r = threading.Thread(target=d._read, args=(stream, into), daemon=True)
-            r.start()
-            d._readers.append(r)
+        """``usv-companion run ARGS`` in this namespace, its log read as in daemon_proc; it is
+        stopped at tear-down."""
+        d = start_daemon(list(args), prefix=self.nsenter_argv())
+        self.children.append(d.proc)
         return d
 
     def log_tail(self, lines: int = 30) -> str:

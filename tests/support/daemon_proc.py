@@ -81,17 +81,20 @@ class DaemonProcess:
         return code
 
 
-@contextlib.contextmanager
-def run_daemon(*args: str, env_extra: dict[str, str] | None = None) -> Iterator[DaemonProcess]:
-    """``usv-companion run ARGS``; ``env_extra`` adds variables (systemd's NOTIFY_SOCKET,
-    WATCHDOG_USEC, ...), which are otherwise kept out of the child."""
+def start_daemon(
+    args: list[str],
+    env_extra: dict[str, str] | None = None,
+    prefix: list[str] | None = None,
+) -> DaemonProcess:
+    """Start ``usv-companion run ARGS`` (after ``prefix``, e.g. an ``nsenter`` into a network
+    namespace) with its stdout and stderr read by threads; the caller stops it."""
     env = dict(os.environ)
     env["PYTHONUNBUFFERED"] = "1"
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
     env.pop("NOTIFY_SOCKET", None)
     env.update(env_extra or {})
     proc = subprocess.Popen(
-        [sys.executable, "-m", "usv_companion.cli", "run", *args],
+        [*(prefix or []), sys.executable, "-m", "usv_companion.cli", "run", *args],
         cwd=str(REPO_ROOT),
         stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
@@ -104,6 +107,15 @@ def run_daemon(*args: str, env_extra: dict[str, str] | None = None) -> Iterator[
         r = threading.Thread(target=d._read, args=(stream, into), daemon=True)
         r.start()
         d._readers.append(r)
+    return d
+
+
+@contextlib.contextmanager
+def run_daemon(*args: str, env_extra: dict[str, str] | None = None) -> Iterator[DaemonProcess]:
+    """``usv-companion run ARGS``; ``env_extra`` adds variables (systemd's NOTIFY_SOCKET,
+    WATCHDOG_USEC, ...), which are otherwise kept out of the child."""
+    d = start_daemon(list(args), env_extra=env_extra)
+    proc = d.proc
     try:
         yield d
     finally:
