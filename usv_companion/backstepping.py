@@ -161,7 +161,8 @@ def drift_angle(
     U_dot = (u * u_dot + v * v_dot) / safe_U
     zero = 0.0 * U
     beta = ops.where(moving, ops.atan2(v, u), zero)
-    w = course_weight(U, ops)
+    # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial
+    w = 1.0 if ops is ScalarOps and U >= U_COURSE else course_weight(U, ops)
     return DriftAngle(
         beta=beta,
         v_dot=v_dot,

@@ -130,7 +130,10 @@ class Plant:
         """
         _x, _y, _psi, u, v, r = state
         m11, m22, m33, d11, d22, d33 = self._hull
-        au, av, ar = _amax(u), _amax(v), _amax(r)
+        if isinstance(u, float) and isinstance(v, float) and isinstance(r, float):
+            au, av, ar = abs(u), abs(v), abs(r)  # one boat: no numpy
+        else:
+            au, av, ar = _amax(u), _amax(v), _amax(r)
         return max(
             d11 / m11 + m22 * (ar + av) / m11,
             d22 / m22 + m11 * (ar + au) / m22,
