@@ -30,8 +30,35 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "log",
-        help="run log CSV (t, x, y, psi, u, v, r, throttle/steering or tau) or a MAVLink .tlog",
+        nargs="?",
+        help="run log CSV (t, x, y, psi, u, v, r, throttle/steering or tau) or a MAVLink .tlog; "
+        "with --live, where the flown programme is logged (default identify-live.csv)",
     )
+    live = p.add_argument_group(
+        "live", "fly the programme in MANUAL by RC override first (docs/identify.md, Live)"
+    )
+    live.add_argument("--live", action="store_true", help="fly the programme, log it, fit it")
+    live.add_argument("--connect", metavar="URL", help="the vehicle (udpin:HOST:PORT, tcp:, ...)")
+    live.add_argument(
+        "--radius", type=float, default=100.0, help="abort beyond this from the start, m (100)"
+    )
+    live.add_argument(
+        "--max-speed", type=float, default=3.0, help="abort above this speed, m/s (default 3)"
+    )
+    live.add_argument(
+        "--scale", type=float, default=1.0, help="multiply every manoeuvre's duration (1: 170 s)"
+    )
+    live.add_argument("--rate", type=float, default=10.0, help="override rate, Hz (default 10)")
+    live.add_argument(
+        "--sysid", type=int, default=255, help="our sysid; must be MAV_GCS_SYSID (default 255)"
+    )
+    live.add_argument(
+        "--arm", action="store_true", help="ask for MANUAL and arm (else the operator does)"
+    )
+    live.add_argument(
+        "--telemetry-timeout", type=float, default=1.0, help="abort on older inputs, s (1)"
+    )
+    live.add_argument("--tlog", metavar="FILE.tlog", help="record the link (both directions)")
     p.add_argument(
         "--propulsion",
         choices=KINDS,
@@ -97,6 +124,32 @@ def parse_fix(items: list[str]) -> dict[str, float]:
     return out
 
 
+def fly(args: argparse.Namespace) -> str:
+    """``--live``: fly the programme (:mod:`.identify_live`); the run log's path."""
+    from .identify_live import LiveOptions, fly_live
+
+    if not args.connect:
+        raise IdentifyError("--live needs --connect URL")
+    for name in ("radius", "max_speed", "scale", "rate", "telemetry_timeout"):
+        if not getattr(args, name) > 0:
+            raise IdentifyError(f"--{name.replace('_', '-')} must be positive")
+    log_path = args.log or "identify-live.csv"
+    check_output_file(log_path, "LOG")
+    opts = LiveOptions(
+        url=args.connect,
+        radius_m=args.radius,
+        max_speed_m_s=args.max_speed,
+        scale=args.scale,
+        rate_hz=args.rate,
+        sysid=args.sysid,
+        arm=args.arm,
+        telemetry_timeout_s=args.telemetry_timeout,
+        tlog=args.tlog,
+    )
+    fly_live(opts, log_path, lambda text: print(text, flush=True))
+    return log_path
+
+
 def run(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out")
     check_output_file(args.plot, "--plot")
@@ -107,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.horizon > 0:
         raise IdentifyError(f"--horizon must be positive, got {args.horizon}")
     prior = load_vessel(args.prior)
+    if args.live:
+        args.log = fly(args)
+    elif args.log is None:
+        raise IdentifyError("give a LOG to fit, or --live --connect URL to fly one")
     log_vessel = load_vessel(args.log_vessel) if args.log_vessel else prior
     record = read_log(args.log, log_vessel)
     dampings = DAMPINGS if args.damping == "auto" else (args.damping,)
