@@ -216,7 +216,7 @@ class LiveFlight:
         if reason is None:
             self._send(_statustext("identify: programme done", mavlink2.MAV_SEVERITY_NOTICE))
         else:
-            self._send(_statustext(f"identify aborted: {reason}", mavlink2.MAV_SEVERITY_WARNING))
+            self._send(_statustext(f"identify abort: {reason}", mavlink2.MAV_SEVERITY_WARNING))
 
     async def fly(self) -> LiveResult:
         """Open, wait for the vehicle, engage, fly; returns the log (abort set when stopped)."""
