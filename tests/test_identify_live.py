@@ -18,7 +18,6 @@ from tests.support.net import LOOPBACK, free_udp_port
 from tests.support.sitl_proc import REPO_ROOT, mavlink_listener, run_sitl
 from usv_companion.vessel_io import load_vessel
 
-
 SCALE = "0.1"  # 17 s of manoeuvres
 WAIT_S = 80.0  # bounded; generous for a loaded 2-core machine
 
