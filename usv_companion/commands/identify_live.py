@@ -231,25 +231,31 @@ class LiveFlight:
         link_task = asyncio.ensure_future(self.link.run())
         hb_task = asyncio.ensure_future(self._heartbeats())
         result = LiveResult()
-        engaged = False
+        engaged = flown = False
         try:
             if not await self._wait_for(self.heard.is_set, opts.heartbeat_timeout_s, 0.1):
                 raise IdentifyError(
                     f"no HEARTBEAT from a vehicle on {opts.url} within "
                     f"{opts.heartbeat_timeout_s:g} s (is it running, is --connect right?)"
                 )
-            now_fresh = lambda: (  # noqa: E731
-                self.telemetry.state is not None
-                and self.telemetry.stale_input(self.clock.now(), opts.telemetry_timeout_s) is None
-            )
-            if not await self._wait_for(now_fresh, opts.heartbeat_timeout_s, 0.1):
+
+            def fresh() -> bool:
+                now = self.clock.now()
+                tel = self.telemetry
+                return (
+                    tel.state is not None and tel.stale_input(now, opts.telemetry_timeout_s) is None
+                )
+
+            if not await self._wait_for(fresh, opts.heartbeat_timeout_s, 0.1):
                 raise IdentifyError("no fresh position, heading and velocity from the vehicle")
             await self._engage()
             engaged = True
             result.abort = await self._programme(result, link_task)
+            flown = True
         finally:
             if engaged or opts.arm:
-                self._finish(result.abort if engaged else "not started")
+                # an exception or Ctrl-C (cancellation) on the way is an abort too
+                self._finish(result.abort if flown else "interrupted" if engaged else "not started")
             await asyncio.sleep(0)  # let the datagrams go out before the socket closes
             hb_task.cancel()
             link_task.cancel()
