@@ -44,6 +44,7 @@ import argparse
 import csv
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,7 +65,7 @@ from ..mission.loader import load_mission
 from ..mission.model import Mission
 from ..predict import InputHistory, predict
 from ..vessel import VesselModel
-from ..vessel_io import load_vessel
+from ..vessel_io import load_vessel, vessel_name_for
 
 SETPOINT_TYPES: dict[str, str] = {
     "RC_CHANNELS_OVERRIDE": "manual-rc",
@@ -313,7 +314,10 @@ def _write_csv(path: str, rows: list[tuple[float, ...]]) -> None:
 
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
-    vessel = load_vessel(args.vessel or mission.vessel or "cybership2-paper")
+    vessel_name, warning = vessel_name_for(args.vessel, mission.vessel)
+    if warning is not None:
+        print(f"usv-companion: warning: {warning}", file=sys.stderr)
+    vessel = load_vessel(vessel_name)
     if args.out:
         d = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(d):
