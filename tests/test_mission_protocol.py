@@ -175,7 +175,8 @@ def test_a_vehicle_that_never_answers_times_out_by_name_in_bounded_time():
 
 
 def test_no_space_is_reported_by_name():
-    items = [items_of("paper-case2-line.yaml")[0].with_seq(i) for i in range(800)]
+    first = items_of("paper-case2-line.yaml")[0]
+    items = [first.with_seq(i) for i in range(800)]
     up = upload(items, server())
     assert "MAV_MISSION_NO_SPACE" in str(up.error)
     assert result_name(mavlink2.MAV_MISSION_NO_SPACE) == "MAV_MISSION_NO_SPACE"
