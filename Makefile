@@ -54,13 +54,16 @@ lint: setup
 
 # pytest exits 5 when it collected no test: that is a failure here, not a pass.
 # The suite mostly waits in real time (daemons, usv-sitl and ArduPilot on loopback), so it runs
-# more workers than cores: TEST_WORKERS. It starts about 300 Python processes; with
-# PYTHONDONTWRITEBYTECODE set each of them would compile the project's modules again, so the
-# test run writes bytecode (into .venv/pycache, which `make clean` removes with the venv).
+# more workers than cores: TEST_WORKERS. They take the tests one at a time in the order
+# tests/conftest.py gives (the long ones first), the tests sharing a module fixture together
+# (loadgroup). The suite starts a few hundred Python processes; with PYTHONDONTWRITEBYTECODE
+# set each would compile the project's modules again, so the test run writes bytecode, into
+# .venv/pycache (`make clean` removes it with the venv).
 TEST_WORKERS ?= 4
 test: setup lint
 	@PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache \
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) -p no:cacheprovider; rc=$$?; \
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder \
+	  -p no:cacheprovider; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 

@@ -22,21 +22,77 @@ def _private_state_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[No
         os.environ["XDG_STATE_HOME"] = old
 
 
+# Tests without a real-time marker that still take several seconds of CPU each (measured: 2-5 s
+# on a quiet core, 10-20 s on a loaded one), by file and function. Started with the real-time
+# ones, they share the cores while those wait, instead of forming the tail of a parallel run.
+# Only the order depends on this list: a test renamed or missing here still runs.
+CPU_HEAVY = frozenset(
+    {
+        "test_batch.py::test_batch_agrees_with_the_single_boat_simulation_to_1e9",
+        "test_batch.py::test_batch_options_agree_with_the_single_boat_simulation_to_1e9",
+        "test_compare_smoke.py::test_tiny_matrix_writes_a_table_with_numbers_and_a_figure_per_scenario",
+        "test_control_selfcheck.py::test_varying_curvature_path_follows_designed_error_dynamics",
+        "test_convergence.py::test_lyapunov_v2_never_increases_once_theta2_converged",
+        "test_current_observer_tools.py::test_the_daemon_learns_the_current_and_holds_the_line_closer_with_it",
+        "test_daemon_follow.py::test_guided_rate_on_the_otter_follows_a_waypoint_route_within_the_bound",
+        "test_daemon_fuzz.py::test_no_flood_into_the_daemon_makes_a_bad_set_point_or_steers_on_stale_input",
+        "test_daemon_runlog_files.py::test_run_log_never_overwrites_the_last_runs_log",
+        "test_daemon_session.py::test_auto_engage_gives_up_after_its_attempts_when_arming_is_never_answered",
+        "test_gcs_status.py::test_status_statustext_per_leg_and_report_table",
+        "test_identify.py::test_perturbed_otter_steady_state_parameters_within_10_percent",
+        "test_identify.py::test_rudder_boat_with_quadratic_damping",
+        "test_identify_live.py::test_short_programme_completes_within_radius_and_fits",
+        "test_identify_live.py::test_operator_mode_change_aborts_with_neutral_and_release",
+        "test_mission_files.py::test_mission_simulates_to_convergence",
+        "test_mission_loader.py::test_a_valid_mission_with_one_value_replaced_gives_only_mission_errors",
+        "test_mission_yamlsrc.py::test_billion_laughs_is_bounded",
+        "test_property_convergence.py::test_random_starts_converge_without_nan",
+        "test_property_convergence.py::test_a_real_hull_starting_from_rest_with_sway_converges_at_50_hz",
+        "test_telemetry_fuzz.py::test_no_flood_makes_the_state_non_finite_or_fresh_when_stale_and_it_recovers",
+        "test_tune.py::test_tune_improves_on_the_paper_gains",
+        "test_tune.py::test_cli_on_a_local_dask_cluster",
+    }
+)
+
+
 def _start_rank(item: pytest.Item) -> int:
-    """How early a test should start: the real-time ones (the real autopilot, then the slow, then
-    the loopback ones) first, so under pytest-xdist they overlap with the CPU-bound rest instead
-    of forming the tail of the run."""
+    """How early a test should start: 0 the real autopilot, 1 the other slow real-time ones,
+    2 the CPU-heavy ones, 3 the loopback ones, 4 the rest (short: they even out the end)."""
     if item.get_closest_marker("ardupilot") is not None:
         return 0
     if item.get_closest_marker("slow") is not None:
         return 1
-    if item.get_closest_marker("loopback") is not None:
+    if f"{item.path.name}::{getattr(item, 'originalname', item.name)}" in CPU_HEAVY:
         return 2
-    return 3
+    if item.get_closest_marker("loopback") is not None:
+        return 3
+    return 4
+
+
+def _shares_a_module_fixture(item: pytest.Item) -> bool:
+    """Whether the test uses a fixture set up once per module (test_identify's fit,
+    test_replay's recorded run): split over workers, each would compute it again."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    return any(d.scope == "module" for defs in info.name2fixturedefs.values() for d in defs)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Long real-time tests first (a stable sort: within a rank, the order of collection). Every
-    xdist worker collects the same list and sorts it the same way, as xdist requires; its load
-    scheduler then deals the first tests round-robin, one long test to each worker."""
-    items.sort(key=_start_rank)
+    """Long tests first, the slow real-time ones taken in turn with the CPU-heavy ones so that
+    the cores compute while the daemons wait; within a rank, the order of collection.
+
+    Every xdist worker collects the same list and orders it the same way, as xdist requires.
+    Under ``--dist loadgroup --no-loadscope-reorder`` (the Makefile) the scheduler deals the
+    tests out in this order, one more to a worker whenever it finishes one, so the long ones
+    spread over the workers from the start; the tests that share a module fixture go to one
+    worker together (an ``xdist_group`` per module), so it is computed once."""
+    ranks: list[list[pytest.Item]] = [[] for _ in range(5)]
+    for item in items:
+        ranks[_start_rank(item)].append(item)
+        if _shares_a_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(f"module-fixture:{item.path.name}"))
+    slow, heavy = ranks[1], ranks[2]
+    mixed = [t for pair in zip(slow, heavy, strict=False) for t in pair]
+    mixed += slow[len(heavy) :] + heavy[len(slow) :]
+    items[:] = [*ranks[0], *mixed, *ranks[3], *ranks[4]]
