@@ -55,23 +55,37 @@ CPU_HEAVY = frozenset(
 )
 
 
+# The longest tests of all (about a minute each, in real time: the boat follows a line on the
+# real autopilot), started before everything else, each on a worker of its own.
+LONGEST = frozenset(
+    {
+        "test_ardupilot_sitl.py::test_daemon_follows_the_line_on_ardupilot",
+        "test_ardupilot_sitl.py::test_the_case2_line_on_the_motorboat_with_its_rudder_profile",
+    }
+)
+
+
 def _start_rank(item: pytest.Item) -> int:
-    """How early a test should start: 0 the real autopilot, 1 the other slow real-time ones,
-    2 the CPU-heavy ones, 3 the loopback ones, 4 the rest (short: they even out the end)."""
-    if item.get_closest_marker("ardupilot") is not None:
+    """How early a test should start: 0 the longest, 1 the rest of the real autopilot's, 2 the
+    other slow real-time ones, 3 the CPU-heavy ones, 4 the loopback ones, 5 the rest (short:
+    they even out the end of the run)."""
+    name = f"{item.path.name}::{getattr(item, 'originalname', item.name)}"
+    if name in LONGEST:
         return 0
-    if item.get_closest_marker("slow") is not None:
+    if item.get_closest_marker("ardupilot") is not None:
         return 1
-    if f"{item.path.name}::{getattr(item, 'originalname', item.name)}" in CPU_HEAVY:
+    if item.get_closest_marker("slow") is not None:
         return 2
-    if item.get_closest_marker("loopback") is not None:
+    if name in CPU_HEAVY:
         return 3
-    return 4
+    if item.get_closest_marker("loopback") is not None:
+        return 4
+    return 5
 
 
 def _shares_a_module_fixture(item: pytest.Item) -> bool:
     """Whether the test uses a fixture set up once per module (test_identify's fit,
-    test_replay's recorded run): split over workers, each would compute it again."""
+    test_replay's recorded run)."""
     info = getattr(item, "_fixtureinfo", None)
     if info is None:
         return False
@@ -82,17 +96,31 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Long tests first, the slow real-time ones taken in turn with the CPU-heavy ones so that
     the cores compute while the daemons wait; within a rank, the order of collection.
 
+    A module with a module-scoped fixture stays in one piece, at the rank of its earliest
+    test, and (an ``xdist_group`` per module) on one worker: split up, its fixture would be
+    computed again for each piece.
+
     Every xdist worker collects the same list and orders it the same way, as xdist requires.
     Under ``--dist loadgroup --no-loadscope-reorder`` (the Makefile) the scheduler deals the
     tests out in this order, one more to a worker whenever it finishes one, so the long ones
-    spread over the workers from the start; the tests that share a module fixture go to one
-    worker together (an ``xdist_group`` per module), so it is computed once."""
-    ranks: list[list[pytest.Item]] = [[] for _ in range(5)]
+    spread over the workers from the start."""
+    kept = {item.path for item in items if _shares_a_module_fixture(item)}
+    units: list[list[pytest.Item]] = []
+    by_module: dict[object, list[pytest.Item]] = {}
     for item in items:
-        ranks[_start_rank(item)].append(item)
-        if _shares_a_module_fixture(item):
+        if item.path in kept:
             item.add_marker(pytest.mark.xdist_group(f"module-fixture:{item.path.name}"))
-    slow, heavy = ranks[1], ranks[2]
-    mixed = [t for pair in zip(slow, heavy, strict=False) for t in pair]
+            if item.path not in by_module:
+                by_module[item.path] = []
+                units.append(by_module[item.path])
+            by_module[item.path].append(item)
+        else:
+            units.append([item])
+    ranks: list[list[list[pytest.Item]]] = [[] for _ in range(6)]
+    for unit in units:
+        ranks[min(_start_rank(item) for item in unit)].append(unit)
+    slow, heavy = ranks[2], ranks[3]
+    mixed = [u for pair in zip(slow, heavy, strict=False) for u in pair]
     mixed += slow[len(heavy) :] + heavy[len(slow) :]
-    items[:] = [*ranks[0], *mixed, *ranks[3], *ranks[4]]
+    ordered = [*ranks[0], *ranks[1], *mixed, *ranks[4], *ranks[5]]
+    items[:] = [item for unit in ordered for item in unit]
