@@ -52,8 +52,6 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil
-
 from ..columns import DAEMON_COLUMNS, LOG_COLUMNS
 from ..controller import Controller
 from ..errors import UsvError
@@ -141,6 +139,10 @@ def read_tlog(path: str) -> list[Any]:
     """Every message of a .tlog, with ``_timestamp`` (s since the epoch), in order."""
     if not os.path.isfile(path):
         raise UsvError(f"no such tlog: {path}")
+    # imported here, not with the module: mavutil imports every dialect, and the command line
+    # imports this module for the parser of every sub-command
+    from pymavlink import mavutil
+
     conn = mavutil.mavlink_connection(path, dialect="ardupilotmega", robust_parsing=True)
     out = []
     try:
