@@ -59,7 +59,7 @@ lint: setup
 # (loadgroup). The suite starts a few hundred Python processes; with PYTHONDONTWRITEBYTECODE
 # set each would compile the project's modules again, so the test run writes bytecode, into
 # .venv/pycache (`make clean` removes it with the venv).
-TEST_WORKERS ?= 6
+TEST_WORKERS ?= 4
 test: setup lint
 	@PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache \
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder \

@@ -22,10 +22,18 @@ def _private_state_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[No
         os.environ["XDG_STATE_HOME"] = old
 
 
-# Tests without a real-time marker that still take several seconds of CPU each (measured: 2-5 s
-# on a quiet core, 10-20 s on a loaded one), by file and function. Started with the real-time
-# ones, they share the cores while those wait, instead of forming the tail of a parallel run.
-# Only the order depends on this list: a test renamed or missing here still runs.
+# The order of a run, and who runs next to whom (pytest-xdist)
+#
+# The suite mostly waits in real time, so `make test` runs more workers than cores. Two kinds of
+# test must then be kept apart: the CPU-bound simulations, and the real-time tests whose bounds
+# (a SIGTERM exit within 1 s, a failsafe within the telemetry timeout, a settle time) hold only
+# while their daemons get a core when they need one. Measured with six workers dealt in turn
+# from both kinds: eight real-time tests failed their bounds. So the CPU-bound tests below run as
+# one xdist group, one after another on one worker (one core at most), started first with the
+# longest real-time tests; the other workers take the real-time tests, then the short rest.
+# Only the order and the grouping depend on these lists: a test renamed here still runs.
+
+# CPU-bound tests without a real-time marker, 2-5 s of CPU each on a quiet core (file::function).
 CPU_HEAVY = frozenset(
     {
         "test_batch.py::test_batch_agrees_with_the_single_boat_simulation_to_1e9",
@@ -36,13 +44,10 @@ CPU_HEAVY = frozenset(
         "test_current_observer_tools.py::test_the_daemon_learns_the_current_and_holds_the_line_closer_with_it",
         "test_daemon_follow.py::test_guided_rate_on_the_otter_follows_a_waypoint_route_within_the_bound",
         "test_daemon_fuzz.py::test_no_flood_into_the_daemon_makes_a_bad_set_point_or_steers_on_stale_input",
-        "test_daemon_runlog_files.py::test_run_log_never_overwrites_the_last_runs_log",
         "test_daemon_session.py::test_auto_engage_gives_up_after_its_attempts_when_arming_is_never_answered",
         "test_gcs_status.py::test_status_statustext_per_leg_and_report_table",
         "test_identify.py::test_perturbed_otter_steady_state_parameters_within_10_percent",
         "test_identify.py::test_rudder_boat_with_quadratic_damping",
-        "test_identify_live.py::test_short_programme_completes_within_radius_and_fits",
-        "test_identify_live.py::test_operator_mode_change_aborts_with_neutral_and_release",
         "test_mission_files.py::test_mission_simulates_to_convergence",
         "test_mission_loader.py::test_a_valid_mission_with_one_value_replaced_gives_only_mission_errors",
         "test_mission_yamlsrc.py::test_billion_laughs_is_bounded",
@@ -53,7 +58,16 @@ CPU_HEAVY = frozenset(
         "test_tune.py::test_cli_on_a_local_dask_cluster",
     }
 )
+CPU_GROUP = "cpu-heavy"
 
+# Real-time tests of several seconds without the slow marker, started with the slow ones.
+SLOW_REAL_TIME = frozenset(
+    {
+        "test_identify_live.py::test_short_programme_completes_within_radius_and_fits",
+        "test_identify_live.py::test_operator_mode_change_aborts_with_neutral_and_release",
+        "test_daemon_runlog_files.py::test_run_log_never_overwrites_the_last_runs_log",
+    }
+)
 
 # The longest tests of all (about a minute each, in real time: the boat follows a line on the
 # real autopilot), started before everything else, each on a worker of its own.
@@ -65,18 +79,22 @@ LONGEST = frozenset(
 )
 
 
+def _name(item: pytest.Item) -> str:
+    return f"{item.path.name}::{getattr(item, 'originalname', item.name)}"
+
+
 def _start_rank(item: pytest.Item) -> int:
-    """How early a test should start: 0 the longest, 1 the rest of the real autopilot's, 2 the
-    other slow real-time ones, 3 the CPU-heavy ones, 4 the loopback ones, 5 the rest (short:
-    they even out the end of the run)."""
-    name = f"{item.path.name}::{getattr(item, 'originalname', item.name)}"
+    """How early a test should start: 0 the longest, 1 the CPU-heavy ones (one group), 2 the
+    rest of the real autopilot's, 3 the other slow real-time ones, 4 the loopback ones, 5 the
+    rest (short: they even out the end of the run)."""
+    name = _name(item)
     if name in LONGEST:
         return 0
-    if item.get_closest_marker("ardupilot") is not None:
-        return 1
-    if item.get_closest_marker("slow") is not None:
-        return 2
     if name in CPU_HEAVY:
+        return 1
+    if item.get_closest_marker("ardupilot") is not None:
+        return 2
+    if item.get_closest_marker("slow") is not None or name in SLOW_REAL_TIME:
         return 3
     if item.get_closest_marker("loopback") is not None:
         return 4
@@ -85,7 +103,7 @@ def _start_rank(item: pytest.Item) -> int:
 
 def _shares_a_module_fixture(item: pytest.Item) -> bool:
     """Whether the test uses a fixture set up once per module (test_identify's fit,
-    test_replay's recorded run)."""
+    test_replay's recorded run, test_convergence's continuous runs)."""
     info = getattr(item, "_fixtureinfo", None)
     if info is None:
         return False
@@ -93,23 +111,22 @@ def _shares_a_module_fixture(item: pytest.Item) -> bool:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Long tests first, the slow real-time ones taken in turn with the CPU-heavy ones so that
-    the cores compute while the daemons wait; within a rank, the order of collection.
+    """Order the run by :func:`_start_rank` (within a rank, the order of collection) and group
+    it for xdist: the CPU-heavy tests in one group (the block comment above).
 
     A module with a module-scoped fixture stays in one piece, at the rank of its earliest
-    test, and (an ``xdist_group`` per module) on one worker: split up, its fixture would be
-    computed again for each piece.
+    test, and on one worker (an ``xdist_group`` of its own, or the CPU group if it holds a
+    CPU-heavy test): split up, its fixture would be computed again for each piece.
 
     Every xdist worker collects the same list and orders it the same way, as xdist requires.
     Under ``--dist loadgroup --no-loadscope-reorder`` (the Makefile) the scheduler deals the
-    tests out in this order, one more to a worker whenever it finishes one, so the long ones
-    spread over the workers from the start."""
+    work out in this order, a group as one unit, one more to a worker whenever it finishes
+    one, so the long ones spread over the workers from the start."""
     kept = {item.path for item in items if _shares_a_module_fixture(item)}
     units: list[list[pytest.Item]] = []
     by_module: dict[object, list[pytest.Item]] = {}
     for item in items:
         if item.path in kept:
-            item.add_marker(pytest.mark.xdist_group(f"module-fixture:{item.path.name}"))
             if item.path not in by_module:
                 by_module[item.path] = []
                 units.append(by_module[item.path])
@@ -118,9 +135,14 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             units.append([item])
     ranks: list[list[list[pytest.Item]]] = [[] for _ in range(6)]
     for unit in units:
-        ranks[min(_start_rank(item) for item in unit)].append(unit)
-    slow, heavy = ranks[2], ranks[3]
-    mixed = [u for pair in zip(slow, heavy, strict=False) for u in pair]
-    mixed += slow[len(heavy) :] + heavy[len(slow) :]
-    ordered = [*ranks[0], *ranks[1], *mixed, *ranks[4], *ranks[5]]
-    items[:] = [item for unit in ordered for item in unit]
+        rank = min(_start_rank(item) for item in unit)
+        ranks[rank].append(unit)
+        if rank == 1:
+            group = CPU_GROUP
+        elif len(unit) > 1:
+            group = f"module-fixture:{unit[0].path.name}"
+        else:
+            continue
+        for item in unit:
+            item.add_marker(pytest.mark.xdist_group(group))
+    items[:] = [item for rank in ranks for unit in rank for item in unit]
