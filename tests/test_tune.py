@@ -76,3 +76,38 @@ def test_cli_on_a_local_dask_cluster(capsys) -> None:
     assert rc == 0
     out = capsys.readouterr().out
     assert "converged: default" in out and "k1" in out
+
+
+def test_the_integral_gains_are_searched_within_the_stable_range_and_reach_the_profile() -> None:
+    sc = _scenario(n=2, duration=40.0)
+    res = tn.tune(sc, PAPER, n_trials=4, seed=3)
+    assert {"ki_u", "ki_r"} <= set(res.gains)
+    assert res.defaults["ki_u"] == OTTER.ki_u == 0.0  # the Otter has no integral action
+    assert 0.0 <= res.gains["ki_r"] <= tn.KI_R_STABLE_FRACTION * res.gains["k2"] * res.gains["k3"]
+    # the chosen integral gains are what the candidate's vessel carries
+    law = tn.law_setup(OTTER, res.gains)
+    assert (law.vessel.ki_u, law.vessel.ki_r) == (res.gains["ki_u"], res.gains["ki_r"])
+    assert law.gains.k2 == res.gains["k2"] and law.guidance.l4 == res.gains["l4"]
+    held = tn.tune(sc, PAPER, n_trials=2, seed=3, hold=tn.INTEGRAL)
+    assert held.gains["ki_u"] == held.gains["ki_r"] == 0.0
+
+
+def test_ki_r_is_held_below_the_stability_bound_and_the_low_end_is_off() -> None:
+    g = tn.constrain({**PAPER, "k2": 1.0, "k3": 2.0, "ki_r": 30.0, "ki_u": tn.SPACE["ki_u"][0]})
+    assert g["ki_r"] == pytest.approx(tn.KI_R_STABLE_FRACTION * 2.0)
+    assert g["ki_u"] == 0.0
+
+
+def test_cli_reports_the_steady_rms_and_writes_a_profile_that_loads(tmp_path, capsys) -> None:
+    out = tmp_path / "tuned.yaml"
+    rc = main(
+        ["tune", "otter", "--starts", "2", "--trials", "2", "--duration", "30", "--out", str(out)]
+    )
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "steady RMS y_e (last quarter): default" in printed and "ki_r" in printed
+    from usv_companion.vessel_io import load_vessel
+
+    tuned = load_vessel(str(out))
+    assert tuned.name == "otter-tuned" and tuned.m11 == OTTER.m11
+    assert "control:" in out.read_text() and "guidance:" in out.read_text()

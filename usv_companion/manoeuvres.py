@@ -6,6 +6,16 @@ the commands RC override or a simulator takes. The zig-zag is the classic Kempf 
 heading, then -a until it has turned by -psi_s, and so on. "10/10" is 10 deg of switching
 heading; the steering amplitude is a fraction of full scale, since the commands are normalised.
 
+Staying near the start (``home_radius_m``): the programme is not a path planner, but a boat at
+speed runs out of any radius within a minute. Given the boat's position, a straight or zig-zag
+manoeuvre ahead that finds the boat beyond ``home_radius_m`` from its start and heading away
+(the bearing home more than 90 deg off the bow) is interrupted by a homing turn: the
+manoeuvre's throttle, steering ``homing_steering`` towards the nearer side of home, until the
+bow is within ``HOMING_DONE_DEG`` of the bearing home; then the manoeuvre resumes (a zig-zag
+from the new heading). The turn is logged like any other command, so it is data for the fit.
+Circles stay where they are; astern and stop manoeuvres are slow and are not interrupted (a
+rudder steers the other way astern).
+
 Pure: no I/O.
 """
 
@@ -14,6 +24,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+
+from .errors import IdentifyError
 
 
 @dataclass(frozen=True)
@@ -35,24 +47,33 @@ class Manoeuvre:
     switch_deg: float = 0.0
 
 
-def default_programme(scale: float = 1.0) -> tuple[Manoeuvre, ...]:
+HOMING_DONE_DEG = 15.0  # a homing turn ends with the bow this close to the bearing home (deg)
+HOMING_STEERING = 0.5  # steering of a homing turn, normalised (-)
+
+
+def default_programme(scale: float = 1.0, throttle: float = 1.0) -> tuple[Manoeuvre, ...]:
     """Speed steps, astern, 10/10 and 20/20 zig-zags, turning circles both ways, repeated steps.
 
     Every kind of manoeuvre comes before the last 30 % (the part held out of the fit), and the
-    held-out part has its own mixture. ``scale`` multiplies every duration (1.0: 170 s).
+    held-out part has its own mixture. ``scale`` multiplies every duration (1.0: 170 s);
+    ``throttle`` (0, 1] every throttle (1.0: steps up to full throttle), for a boat whose full
+    throttle is faster than the water (or ``--max-speed``) allows: its steady speeds then span
+    what it will sail at.
     """
-    s = scale
+    if not 0.0 < throttle <= 1.0:
+        raise IdentifyError(f"the throttle fraction must be in (0, 1], got {throttle!r}")
+    s, k = scale, throttle
     return (
-        Manoeuvre("speed 0.3", "hold", 15 * s, 0.3),
-        Manoeuvre("speed 0.7", "hold", 15 * s, 0.7),
-        Manoeuvre("speed 1.0", "hold", 15 * s, 1.0),
-        Manoeuvre("astern", "hold", 10 * s, -0.6),
-        Manoeuvre("zig-zag 10/10", "zigzag", 25 * s, 0.7, 0.3, 10.0),
-        Manoeuvre("circle starboard", "circle", 20 * s, 0.6, 0.8),
-        Manoeuvre("zig-zag 20/20", "zigzag", 25 * s, 0.7, 0.6, 20.0),
-        Manoeuvre("circle port", "circle", 20 * s, 0.6, -0.8),
-        Manoeuvre("speed 0.4", "hold", 10 * s, 0.4),
-        Manoeuvre("astern", "hold", 8 * s, -0.5),
+        Manoeuvre(f"speed {0.3 * k:.2g}", "hold", 15 * s, 0.3 * k),
+        Manoeuvre(f"speed {0.7 * k:.2g}", "hold", 15 * s, 0.7 * k),
+        Manoeuvre(f"speed {1.0 * k:.2g}", "hold", 15 * s, 1.0 * k),
+        Manoeuvre("astern", "hold", 10 * s, -0.6 * k),
+        Manoeuvre("zig-zag 10/10", "zigzag", 25 * s, 0.7 * k, 0.3, 10.0),
+        Manoeuvre("circle starboard", "circle", 20 * s, 0.6 * k, 0.8),
+        Manoeuvre("zig-zag 20/20", "zigzag", 25 * s, 0.7 * k, 0.6, 20.0),
+        Manoeuvre("circle port", "circle", 20 * s, 0.6 * k, -0.8),
+        Manoeuvre(f"speed {0.4 * k:.2g}", "hold", 10 * s, 0.4 * k),
+        Manoeuvre("astern", "hold", 8 * s, -0.5 * k),
         Manoeuvre("stop", "hold", 7 * s, 0.0),
     )
 
@@ -67,10 +88,15 @@ class Programme:
     """Steps through a sequence of manoeuvres; :meth:`command` at each control tick."""
 
     manoeuvres: Sequence[Manoeuvre] = field(default_factory=default_programme)
+    home_radius_m: float | None = None  # homing turns beyond this from the start (None: never)
+    homing_steering: float = HOMING_STEERING
     _index: int = 0
     _t0: float | None = None
     _base_psi: float = 0.0
     _sign: float = 1.0
+    _home: tuple[float, float] | None = None
+    _homing: float = 0.0  # steering sign of the homing turn under way, 0: none
+    homing_turns: int = 0  # how many homing turns were flown
 
     @property
     def duration_s(self) -> float:
@@ -80,8 +106,18 @@ class Programme:
     def current(self) -> Manoeuvre | None:
         return self.manoeuvres[self._index] if self._index < len(self.manoeuvres) else None
 
-    def command(self, t: float, psi: float) -> tuple[float, float] | None:
-        """(throttle, steering) at time ``t`` (s) and heading ``psi`` (rad); None when done."""
+    @property
+    def homing(self) -> bool:
+        """True while a homing turn is under way."""
+        return self._homing != 0.0
+
+    def command(
+        self, t: float, psi: float, position: tuple[float, float] | None = None
+    ) -> tuple[float, float] | None:
+        """(throttle, steering) at time ``t`` (s), heading ``psi`` (rad) and ``position``
+        (x, y in m; needed for homing turns); None when done."""
+        if position is not None and self._home is None:
+            self._home = position
         while True:
             m = self.current
             if m is None:
@@ -92,6 +128,9 @@ class Programme:
                 break
             self._index += 1
             self._t0 = None
+            self._homing = 0.0
+        if position is not None and self._homing_turn(m, psi, position):
+            return m.throttle, self._homing * self.homing_steering
         if m.kind == "zigzag":
             dev = wrap(psi - self._base_psi)
             lim = math.radians(m.switch_deg)
@@ -101,3 +140,23 @@ class Programme:
                 self._sign = 1.0
             return m.throttle, self._sign * m.steering
         return m.throttle, m.steering
+
+    def _homing_turn(self, m: Manoeuvre, psi: float, position: tuple[float, float]) -> bool:
+        """Start, continue or end a homing turn (module docstring); True while turning."""
+        if self.home_radius_m is None or self._home is None:
+            return False
+        if m.kind == "circle" or m.throttle <= 0.0:
+            self._homing = 0.0
+            return False
+        dx, dy = self._home[0] - position[0], self._home[1] - position[1]
+        off = wrap(math.atan2(dy, dx) - psi)  # bearing home relative to the bow
+        if self._homing == 0.0:
+            if math.hypot(dx, dy) > self.home_radius_m and abs(off) > 0.5 * math.pi:
+                self._homing = 1.0 if off >= 0.0 else -1.0
+                self.homing_turns += 1
+            return self._homing != 0.0
+        if abs(off) < math.radians(HOMING_DONE_DEG):
+            self._homing = 0.0
+            self._base_psi, self._sign = psi, 1.0  # a zig-zag resumes from here
+            return False
+        return True

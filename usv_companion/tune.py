@@ -1,7 +1,10 @@
 """Gain tuning for a vessel profile: Monte Carlo on the batch engine, driven by Optuna.
 
-The gains searched are the backstepping k1, k2, k3 (eq. (9)-(10)) and the improved look-ahead
-l1..l4 (eq. (5), (6), (12)). Each candidate is flown from ``n_starts`` Monte Carlo starts at
+The gains searched are the backstepping k1, k2, k3 (eq. (9)-(10)), the improved look-ahead
+l1..l4 (eq. (5), (6), (12)) and the integral gains of the profile, ki_u (surge) and ki_r
+(course; docs/control.md, :class:`usv_companion.vessel.VesselModel`). ki_r is kept below
+``KI_R_STABLE_FRACTION`` k2 k3: the course loop s^3 + k3 s^2 + k2 s + ki_r is stable only for
+ki_r < k2 k3. Each candidate is flown from ``n_starts`` Monte Carlo starts at
 once (:func:`usv_companion.batch.simulate_batch`, vectorised over boats) within the profile's
 actuator limits, each start with its own pose, speed, current and sensor noise. The score of a
 candidate::
@@ -14,6 +17,12 @@ convergence first, then accuracy. Optuna's TPE sampler (seeded) minimises J over
 ranges. The Monte Carlo draws are fixed for the whole search (common random numbers), so two
 candidates are compared on the same starts.
 
+**Adding a gain** (e.g. a cross-track integral of a look-ahead law in
+:mod:`usv_companion.guidance`): one entry in :data:`SPACE` (its search range) and one
+:data:`APPLIERS` function that puts its value into the :class:`LawSetup` a candidate flies
+(``dataclasses.replace`` of the guidance law with the new field), and its default in
+:func:`default_gains`. Sampling, the Monte Carlo, the score and the report go by :data:`SPACE`.
+
 ``evaluate`` is a plain function of picklable arguments, so a cluster (Dask) can run the
 chunks of a Monte Carlo: ``map_chunks`` takes any ``map`` (builtin, ``Client.map`` + gather).
 
@@ -23,15 +32,16 @@ Pure: numpy (and optuna, imported when tuning), no I/O.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from .backstepping import BacksteppingGains
 from .batch import BatchConfig, InitialStates, simulate_batch
-from .errors import MissingDependencyError
+from .errors import ConfigError, MissingDependencyError
+from .guidance import LookAhead
 from .guidance.los import ImprovedLOS
 from .paths import Path
 from .vessel import VesselModel
@@ -45,7 +55,11 @@ SPACE: dict[str, tuple[float, float]] = {
     "l2": (0.05, 5.0),
     "l3": (0.2, 5.0),
     "l4": (0.5, 50.0),
+    "ki_u": (1e-4, 10.0),  # 1/s^2; the low end is "off" (log-uniform cannot reach 0)
+    "ki_r": (1e-4, 40.0),  # 1/s^3; and below KI_R_STABLE_FRACTION k2 k3 (constrained)
 }
+INTEGRAL = ("ki_u", "ki_r")  # the gains the vessel profile carries
+KI_R_STABLE_FRACTION = 0.5  # ki_r at most this fraction of k2 k3 (stability bound ki_r < k2 k3)
 CONVERGENCE_WEIGHT = 1000.0  # weight of a non-converged fraction in (T1) (m)
 
 
@@ -99,14 +113,74 @@ def monte_carlo(
     return Scenario(path, u_d, vessel, duration_s, tuple(starts), tuple(currents), noise, seed)
 
 
+@dataclass(frozen=True)
+class LawSetup:
+    """What one candidate flies: the vessel profile (with its integral gains), the
+    backstepping gains and the look-ahead law."""
+
+    vessel: VesselModel
+    gains: BacksteppingGains
+    guidance: LookAhead
+
+
+def _apply_backstepping(law: LawSetup, g: Mapping[str, float]) -> LawSetup:
+    return replace(law, gains=BacksteppingGains(g["k1"], g["k2"], g["k3"]))
+
+
+def _apply_lookahead(law: LawSetup, g: Mapping[str, float]) -> LawSetup:
+    return replace(law, guidance=ImprovedLOS(g["l1"], g["l2"], g["l3"], g["l4"]))
+
+
+def _apply_integral(law: LawSetup, g: Mapping[str, float]) -> LawSetup:
+    present = {k: g[k] for k in INTEGRAL if k in g}
+    return replace(law, vessel=replace(law.vessel, **present)) if present else law
+
+
+# How each gain of SPACE gets into what a candidate flies, in order (see "Adding a gain").
+APPLIERS: list[Callable[[LawSetup, Mapping[str, float]], LawSetup]] = [
+    _apply_backstepping,
+    _apply_lookahead,
+    _apply_integral,
+]
+
+
+def law_setup(vessel: VesselModel, gains: Mapping[str, float]) -> LawSetup:
+    """The :class:`LawSetup` of ``gains`` (names of :data:`SPACE`) on ``vessel``."""
+    law = LawSetup(vessel, BacksteppingGains(), ImprovedLOS())
+    for apply in APPLIERS:
+        law = apply(law, gains)
+    return law
+
+
+def constrain(gains: Mapping[str, float]) -> dict[str, float]:
+    """``gains`` with an integral gain at the low end of its range off (0: the enqueued
+    default of a profile without integral action is exactly that profile), and ki_r held
+    below ``KI_R_STABLE_FRACTION`` k2 k3 (the course loop with integral action is stable only
+    for ki_r < k2 k3)."""
+    out = dict(gains)
+    for k in INTEGRAL:
+        if k in out and out[k] <= SPACE[k][0]:
+            out[k] = 0.0
+    if "ki_r" in out:
+        out["ki_r"] = min(out["ki_r"], KI_R_STABLE_FRACTION * out["k2"] * out["k3"])
+    return out
+
+
 def evaluate(scenario: Scenario, gains: dict[str, float], indices: Sequence[int]) -> np.ndarray:
-    """Fly the starts ``indices`` with ``gains``: per start (converged 0/1, IAE/T in m).
+    """Fly the starts ``indices`` with ``gains``: per start (converged 0/1, IAE/T in m)."""
+    return fly(scenario, gains, indices)[:, :2]
+
+
+def fly(scenario: Scenario, gains: Mapping[str, float], indices: Sequence[int]) -> np.ndarray:
+    """Fly the starts ``indices`` with ``gains``: per start (converged 0/1, IAE/T in m,
+    steady RMS of y_e over the last quarter of the run in m).
 
     The batch engine takes one current per batch, so the starts are grouped by current.
+    Gains missing from ``gains`` are the defaults (the profile's integral gains).
     """
-    bg = BacksteppingGains(gains["k1"], gains["k2"], gains["k3"])
-    la = ImprovedLOS(gains["l1"], gains["l2"], gains["l3"], gains["l4"])
-    out = np.zeros((len(indices), 2))
+    law = law_setup(scenario.vessel, {**_vessel_integral(scenario.vessel), **gains})
+    bg, la, vessel = law.gains, law.guidance, law.vessel
+    out = np.zeros((len(indices), 3))
     sp, sv, sh = scenario.noise
     groups: dict[tuple[float, float], list[int]] = {}
     for j, i in enumerate(indices):
@@ -139,15 +213,20 @@ def evaluate(scenario: Scenario, gains: dict[str, float], indices: Sequence[int]
         )
         with np.errstate(all="ignore"):
             res = simulate_batch(
-                scenario.path, scenario.u_d, scenario.vessel, la, bg, init, cfg, sensor=sensor
+                scenario.path, scenario.u_d, vessel, la, bg, init, cfg, sensor=sensor
             )
             met = res.metrics()
         conv = np.isfinite(met["settle_s"]).astype(float)
         iae = met["iae_m_s"] / scenario.duration_s
         iae = np.where(np.isfinite(iae), iae, 1e6)
+        steady = np.where(np.isfinite(met["steady_rms_m"]), met["steady_rms_m"], 1e6)
         for k, j in enumerate(js):
-            out[j] = (conv[k], iae[k])
+            out[j] = (conv[k], iae[k], steady[k])
     return out
+
+
+def _vessel_integral(vessel: VesselModel) -> dict[str, float]:
+    return {k: float(getattr(vessel, k)) for k in INTEGRAL}
 
 
 def score(per_start: np.ndarray) -> float:
@@ -163,12 +242,17 @@ def serial_map(fn: Callable[..., Any], *iterables: Sequence[Any]) -> list[Any]:
 
 
 def map_chunks(
-    scenario: Scenario, gains: dict[str, float], n_chunks: int, map_fn: Any = serial_map
+    scenario: Scenario,
+    gains: dict[str, float],
+    n_chunks: int,
+    map_fn: Any = serial_map,
+    fn: Callable[..., np.ndarray] = evaluate,
 ) -> np.ndarray:
-    """:func:`evaluate` over the Monte Carlo cut into ``n_chunks``, through ``map_fn``."""
+    """``fn`` (:func:`evaluate`, or :func:`fly`) over the Monte Carlo cut into ``n_chunks``,
+    through ``map_fn``."""
     n = len(scenario.starts)
     chunks = [list(c) for c in np.array_split(np.arange(n), max(1, min(n_chunks, n))) if len(c)]
-    parts = map_fn(evaluate, [scenario] * len(chunks), [gains] * len(chunks), chunks)
+    parts = map_fn(fn, [scenario] * len(chunks), [gains] * len(chunks), chunks)
     return np.concatenate(list(parts), axis=0)
 
 
@@ -183,10 +267,16 @@ class TuneResult:
     iae: float  # mean IAE / T (m)
     iae_default: float
     trials: int
+    steady_rms: float = math.nan  # mean over starts of the steady RMS of y_e (m), chosen gains
+    steady_rms_default: float = math.nan  # the same with the defaults
 
 
-def default_gains(gains: BacksteppingGains, lookahead: ImprovedLOS) -> dict[str, float]:
-    return {
+def default_gains(
+    gains: BacksteppingGains, lookahead: ImprovedLOS, vessel: VesselModel | None = None
+) -> dict[str, float]:
+    """The gains of :data:`SPACE` as a mission (and, for ki_u and ki_r, a profile) has them;
+    without ``vessel`` the integral gains are left out (:func:`tune` takes the scenario's)."""
+    out = {
         "k1": gains.k1,
         "k2": gains.k2,
         "k3": gains.k3,
@@ -195,6 +285,9 @@ def default_gains(gains: BacksteppingGains, lookahead: ImprovedLOS) -> dict[str,
         "l3": lookahead.l3,
         "l4": lookahead.l4,
     }
+    if vessel is not None:
+        out.update(_vessel_integral(vessel))
+    return out
 
 
 def tune(
@@ -205,8 +298,14 @@ def tune(
     n_chunks: int = 1,
     map_fn: Any = serial_map,
     progress: Callable[[int, float], None] | None = None,
+    hold: Sequence[str] = (),
 ) -> TuneResult:
-    """Minimise (T1) over :data:`SPACE` with Optuna's TPE, starting from ``defaults``."""
+    """Minimise (T1) over every gain of :data:`SPACE` but ``hold`` with Optuna's TPE, starting
+    from ``defaults``.
+
+    A gain missing from ``defaults`` defaults to the scenario's profile (ki_u, ki_r); the
+    gains in ``hold`` stay at their defaults (e.g. ``INTEGRAL``: the profile's integral gains).
+    """
     try:
         import optuna
     except ImportError:  # pragma: no cover - depends on the environment
@@ -214,20 +313,30 @@ def tune(
             "tune needs optuna: pip install 'usv-companion[tune]'"
         ) from None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    defaults = {**_vessel_integral(scenario.vessel), **defaults}
+    unknown = sorted((set(defaults) | set(hold)) - set(SPACE))
+    if unknown:
+        raise ConfigError(f"no search range for gain {unknown[0]!r} (add it to SPACE)")
+    missing = sorted(set(SPACE) - set(defaults))
+    if missing:
+        raise ConfigError(f"no default for gain {missing[0]!r} (add it to default_gains)")
+    names = [k for k in SPACE if k not in hold]
+    held = {k: defaults[k] for k in SPACE if k in hold}
 
     def objective(trial: Any) -> float:
-        g = {k: trial.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in SPACE.items()}
-        j = score(map_chunks(scenario, g, n_chunks, map_fn))
+        g = {k: trial.suggest_float(k, *SPACE[k], log=True) for k in names}
+        j = score(map_chunks(scenario, constrain({**held, **g}), n_chunks, map_fn))
         if progress is not None:
             progress(trial.number, j)
         return j
 
     study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
-    study.enqueue_trial({k: min(max(v, SPACE[k][0]), SPACE[k][1]) for k, v in defaults.items()})
+    # the defaults are the first trial (clipped into the ranges: ki = 0, off, is their low end)
+    study.enqueue_trial({k: min(max(defaults[k], SPACE[k][0]), SPACE[k][1]) for k in names})
     study.optimize(objective, n_trials=n_trials)
-    best = dict(study.best_params)
-    chosen = map_chunks(scenario, best, n_chunks, map_fn)
-    base = map_chunks(scenario, defaults, n_chunks, map_fn)
+    best = constrain({**held, **study.best_params})
+    chosen = map_chunks(scenario, best, n_chunks, map_fn, fn=fly)
+    base = map_chunks(scenario, dict(defaults), n_chunks, map_fn, fn=fly)
     return TuneResult(
         gains=best,
         defaults=dict(defaults),
@@ -236,4 +345,6 @@ def tune(
         iae=float(chosen[:, 1].mean()),
         iae_default=float(base[:, 1].mean()),
         trials=len(study.trials),
+        steady_rms=float(chosen[:, 2].mean()),
+        steady_rms_default=float(base[:, 2].mean()),
     )

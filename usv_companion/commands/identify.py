@@ -48,6 +48,17 @@ def register(sub: Any) -> None:
     live.add_argument(
         "--scale", type=float, default=1.0, help="multiply every manoeuvre's duration (1: 170 s)"
     )
+    live.add_argument(
+        "--throttle",
+        type=float,
+        default=1.0,
+        help="multiply every throttle of the programme, (0, 1] (default 1: steps up to full)",
+    )
+    live.add_argument(
+        "--home-radius",
+        type=float,
+        help="turn for home beyond this from the start, m (default 60 %% of --radius)",
+    )
     live.add_argument("--rate", type=float, default=10.0, help="override rate, Hz (default 10)")
     live.add_argument(
         "--sysid", type=int, default=255, help="our sysid; must be MAV_GCS_SYSID (default 255)"
@@ -133,6 +144,10 @@ def fly(args: argparse.Namespace) -> str:
     for name in ("radius", "max_speed", "scale", "rate", "telemetry_timeout"):
         if not getattr(args, name) > 0:
             raise IdentifyError(f"--{name.replace('_', '-')} must be positive")
+    if not 0.0 < args.throttle <= 1.0:
+        raise IdentifyError(f"--throttle must be in (0, 1], got {args.throttle:g}")
+    if args.home_radius is not None and not 0.0 < args.home_radius <= args.radius:
+        raise IdentifyError(f"--home-radius must be in (0, --radius], got {args.home_radius:g}")
     log_path = args.log or "identify-live.csv"
     check_output_file(log_path, "LOG")
     opts = LiveOptions(
@@ -145,6 +160,8 @@ def fly(args: argparse.Namespace) -> str:
         arm=args.arm,
         telemetry_timeout_s=args.telemetry_timeout,
         tlog=args.tlog,
+        throttle=args.throttle,
+        home_radius_m=args.home_radius,
     )
     fly_live(opts, log_path, lambda text: print(text, flush=True))
     return log_path

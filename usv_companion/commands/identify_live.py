@@ -11,9 +11,16 @@ Safety (docs/identify.md, "Live"): the flight aborts at once, within one tick, w
 * the vehicle leaves MANUAL (the operator took over) or is disarmed;
 * an input the state is made of is older than ``--telemetry-timeout``
   (:meth:`Telemetry.stale_input`), or the link is lost;
+* nothing at all has been received for ``--telemetry-timeout`` ("link lost": a radio out of
+  range, a closed TCP connection), as distinct from one stream going stale;
 * the boat is further than ``--radius`` from where the programme started, or faster than
   ``--max-speed`` over ground (abort rather than cut the throttle: a programme with a gap in
   it would fit worse than a shorter one, and the operator should know).
+
+To stay inside the radius, straight runs and zig-zags beyond ``--home-radius`` (60 % of the
+radius by default) that head away are interrupted by a homing turn
+(:class:`usv_companion.manoeuvres.Programme`); ``--throttle`` scales every throttle of the
+programme, for a boat whose full throttle is faster than ``--max-speed``.
 
 On every end, normal or not, it sends neutral (1500 us on ch1/ch3), then releases the two
 channels (0 = back to the RC radio, ``GCS_Common.cpp`` ``handle_rc_channels_override``) and a
@@ -34,6 +41,7 @@ from typing import Any
 
 from .. import allocation
 from ..clock import Clock, MonotonicClock
+from ..daemon.session import STREAMS
 from ..errors import IdentifyError
 from ..manoeuvres import Programme, default_programme
 from ..mavlink.link import Link, MAVMessage, mavlink2, parse_endpoint
@@ -46,6 +54,7 @@ MANUAL = mavlink2.ROVER_MODE_MANUAL
 HEARTBEAT_PERIOD_S = 1.0
 ENGAGE_TIMEOUT_S = 5.0  # --arm: how long MANUAL and armed may take to show in the heartbeat
 END_REPEATS = 3  # neutral and release are each sent this many times (UDP may drop one)
+STREAM_REQUEST_PERIOD_S = 1.0  # the stream requests are repeated this often until fresh (s)
 
 
 @dataclass(frozen=True)
@@ -62,6 +71,13 @@ class LiveOptions:
     telemetry_timeout_s: float = 1.0
     heartbeat_timeout_s: float = 10.0
     tlog: str | None = None
+    telemetry_rate_hz: float = 10.0  # ATTITUDE, GLOBAL_POSITION_INT, LOCAL_POSITION_NED asked at
+    throttle: float = 1.0  # fraction every throttle of the programme is multiplied by
+    home_radius_m: float | None = None  # homing turns beyond this (None: 60 % of radius_m)
+
+    @property
+    def homing_radius_m(self) -> float:
+        return self.home_radius_m if self.home_radius_m is not None else 0.6 * self.radius_m
 
 
 @dataclass
@@ -73,6 +89,7 @@ class LiveResult:
     max_range_m: float = 0.0
     max_speed_m_s: float = 0.0
     duration_s: float = 0.0
+    homing_turns: int = 0
 
 
 def write_log(path: str, rows: list[tuple[float, ...]]) -> None:
@@ -89,24 +106,52 @@ def _command_long(ts: int, tc: int, command: int, *params: float) -> MAVMessage:
     return mavlink2.MAVLink_command_long_message(ts, tc, command, 0, *p)
 
 
-def _statustext(text: str, severity: int) -> MAVMessage:
-    return mavlink2.MAVLink_statustext_message(severity, text[:50].encode())
+STATUSTEXT_CHUNK = 50  # bytes of text in one STATUSTEXT
+STATUSTEXT_ID = 0x1D  # the id of our multi-part STATUSTEXT (any non-zero value)
+
+
+def statustexts(text: str, severity: int) -> list[MAVMessage]:
+    """``text`` as STATUSTEXT, split into 50-byte chunks of one id (MAVLink 2's ``id`` and
+    ``chunk_seq``: a ground station joins them) when it is longer than one message holds."""
+    data = text.encode()
+    if len(data) <= STATUSTEXT_CHUNK:
+        return [mavlink2.MAVLink_statustext_message(severity, data)]
+    chunks = [data[i : i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)]
+    return [
+        mavlink2.MAVLink_statustext_message(severity, c, STATUSTEXT_ID, k)
+        for k, c in enumerate(chunks)
+    ]
+
+
+LinkFactory = Callable[..., Any]  # (endpoint, sysid, compid, on_message, clock) -> a Link
 
 
 class LiveFlight:
-    """One live identification flight on an open :class:`Link`."""
+    """One live identification flight on an open :class:`Link`.
 
-    def __init__(self, opts: LiveOptions, clock: Clock, say: Callable[[str], None]) -> None:
+    ``link_factory`` builds the link (:class:`Link` by default; the tests give an in-memory
+    one on fake time, as :class:`usv_companion.daemon.Daemon` takes).
+    """
+
+    def __init__(
+        self,
+        opts: LiveOptions,
+        clock: Clock,
+        say: Callable[[str], None],
+        link_factory: LinkFactory | None = None,
+    ) -> None:
         self.opts = opts
         self.clock = clock
         self.say = say
         self.telemetry = Telemetry(timeout=opts.telemetry_timeout_s)
-        self.link = Link(
+        self.link = (link_factory or Link)(
             parse_endpoint(opts.url), opts.sysid, GCS_COMPONENT, self._on_message, clock
         )
         self.heard = asyncio.Event()
+        self.last_rx: float | None = None  # when anything was last received (clock time)
 
     def _on_message(self, msg: MAVMessage, t: float) -> None:
+        self.last_rx = self.clock.now()
         tel = self.telemetry
         if not tel.accept(msg):
             return
@@ -141,6 +186,21 @@ class LiveFlight:
                 return False
             await self.clock.sleep_until(min(deadline, self.clock.now() + step))
         return True
+
+    def _request_streams(self) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for the streams the log is made of (fire and forget:
+        a vehicle that streams them already, at its own rate, is fine too)."""
+        ts, tc = self._target()
+        for msg_id in STREAMS.values():
+            self._send(
+                _command_long(
+                    ts,
+                    tc,
+                    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    msg_id,
+                    1e6 / self.opts.telemetry_rate_hz,
+                )
+            )
 
     def _engaged(self) -> bool:
         st = self.telemetry.status
@@ -178,7 +238,9 @@ class LiveFlight:
     ) -> str | None:
         """Why the flight must stop now, or None."""
         if link_task.done():
-            return "link lost"
+            return "link lost (the connection closed)"
+        if self.last_rx is not None and now - self.last_rx > self.opts.telemetry_timeout_s:
+            return f"link lost: nothing received for {now - self.last_rx:.1f} s"
         st = self.telemetry.status
         if st is None:
             return "vehicle status lost (reboot?)"
@@ -214,9 +276,11 @@ class LiveFlight:
         for _ in range(END_REPEATS):
             self._send(rc_release(ts, tc))
         if reason is None:
-            self._send(_statustext("identify: programme done", mavlink2.MAV_SEVERITY_NOTICE))
+            texts = statustexts("identify: programme done", mavlink2.MAV_SEVERITY_NOTICE)
         else:
-            self._send(_statustext(f"identify abort: {reason}", mavlink2.MAV_SEVERITY_WARNING))
+            texts = statustexts(f"identify abort: {reason}", mavlink2.MAV_SEVERITY_WARNING)
+        for msg in texts:
+            self._send(msg)
 
     async def fly(self) -> LiveResult:
         """Open, wait for the vehicle, engage, fly; returns the log (abort set when stopped)."""
@@ -239,12 +303,18 @@ class LiveFlight:
                     f"{opts.heartbeat_timeout_s:g} s (is it running, is --connect right?)"
                 )
 
+            next_request = self.clock.now()
+
             def fresh() -> bool:
+                nonlocal next_request
                 now = self.clock.now()
                 tel = self.telemetry
-                return (
-                    tel.state is not None and tel.stale_input(now, opts.telemetry_timeout_s) is None
-                )
+                timeout = opts.telemetry_timeout_s
+                ok = tel.state is not None and tel.stale_input(now, timeout) is None
+                if not ok and now >= next_request:
+                    self._request_streams()
+                    next_request = now + STREAM_REQUEST_PERIOD_S
+                return ok
 
             if not await self._wait_for(fresh, opts.heartbeat_timeout_s, 0.1):
                 raise IdentifyError("no fresh position, heading and velocity from the vehicle")
@@ -269,7 +339,9 @@ class LiveFlight:
 
     async def _programme(self, result: LiveResult, link_task: asyncio.Task[Any]) -> str | None:
         opts = self.opts
-        programme = Programme(default_programme(opts.scale))
+        programme = Programme(
+            default_programme(opts.scale, opts.throttle), home_radius_m=opts.homing_radius_m
+        )
         vs = self.telemetry.state
         assert vs is not None
         start = (vs.state.x, vs.state.y)
@@ -279,18 +351,24 @@ class LiveFlight:
         current = None
         self.say(
             f"identify: flying {programme.duration_s:.0f} s of manoeuvres, radius "
-            f"{opts.radius_m:g} m, max speed {opts.max_speed_m_s:g} m/s"
+            f"{opts.radius_m:g} m (homing turns beyond {opts.homing_radius_m:g} m), max speed "
+            f"{opts.max_speed_m_s:g} m/s, throttle x{opts.throttle:g}"
         )
         while True:
             now = self.clock.now()
             reason = self._check(now, start, link_task)
+            result.duration_s = now - t0
             if reason is not None:
                 self.say(f"identify: ABORT: {reason}")
                 return reason
             s = self.telemetry.state.state  # type: ignore[union-attr]
-            cmd = programme.command(now - t0, s.psi)
+            was_homing = programme.homing
+            cmd = programme.command(now - t0, s.psi, (s.x, s.y))
+            result.homing_turns = programme.homing_turns
+            if programme.homing and not was_homing:
+                out_m = math.hypot(s.x - start[0], s.y - start[1])
+                self.say(f"identify: homing turn ({out_m:.0f} m out)")
             if cmd is None:
-                result.duration_s = now - t0
                 self.say("identify: programme complete")
                 return None
             if programme.current is not current:
@@ -323,10 +401,16 @@ def fly_live(
         return await LiveFlight(opts, clock or MonotonicClock(), say).fly()
 
     result = asyncio.run(main())
+    return logged(result, log_path, say)
+
+
+def logged(result: LiveResult, log_path: str, say: Callable[[str], None]) -> LiveResult:
+    """Write the flight's log, say what was flown; raise :class:`IdentifyError` on an abort."""
     write_log(log_path, result.rows)
     say(
-        f"identify: {len(result.rows)} rows logged to {log_path}; furthest "
-        f"{result.max_range_m:.1f} m, fastest {result.max_speed_m_s:.2f} m/s"
+        f"identify: {len(result.rows)} rows logged to {log_path}; {result.duration_s:.0f} s, "
+        f"furthest {result.max_range_m:.1f} m, fastest {result.max_speed_m_s:.2f} m/s, "
+        f"{result.homing_turns} homing turns"
     )
     if result.abort is not None:
         raise IdentifyError(

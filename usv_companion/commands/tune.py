@@ -1,26 +1,32 @@
 """``usv-companion tune PROFILE``: choose the law's gains for a vessel profile by Monte Carlo.
 
-Method: :mod:`usv_companion.tune` (Optuna over k1, k2, k3, l1..l4; the batch engine flies each
-candidate from many starts). ``--cluster`` runs the Monte Carlo chunks on Dask.
+Method: :mod:`usv_companion.tune` (Optuna over k1, k2, k3, l1..l4 and the profile's integral
+gains ki_u, ki_r; the batch engine flies each candidate from many starts). ``--cluster`` runs
+the Monte Carlo chunks on Dask. ``--out`` writes the profile with the tuned integral gains (the
+other gains belong in the mission's ``control:`` and ``guidance:`` blocks; the file's header
+lists them).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from ..backstepping import BacksteppingGains
 from ..errors import MissingDependencyError, UsvError
 from ..guidance.los import ImprovedLOS
 from ..paths import Line
+from ..vessel import PROFILES
 from ..vessel_io import load_vessel
+from .outputs import check_output_file
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "tune",
-        help="choose k1, k2, k3 and l1..l4 for a vessel profile by Monte Carlo (Optuna)",
+        help="choose k1, k2, k3, l1..l4, ki_u, ki_r for a vessel profile by Monte Carlo (Optuna)",
         description="Search the backstepping and look-ahead gains that make the profile "
         "converge from every Monte Carlo start (pose, speed, current, sensor noise), within "
         "its actuator limits, on the batch engine.",
@@ -39,8 +45,17 @@ def register(sub: Any) -> None:
         "--current",
         type=float,
         default=0.0,
-        help="largest current of the Monte Carlo, m/s (default 0: the law has no "
-        "integral action, so a current leaves a steady offset)",
+        help="largest current of the Monte Carlo, m/s (default 0)",
+    )
+    p.add_argument(
+        "--no-integral",
+        action="store_true",
+        help="hold the profile's integral gains ki_u, ki_r (default: search them too)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="FILE.yaml",
+        help="write the profile with the tuned ki_u, ki_r (header: the mission's gains)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the draws and the sampler")
     p.add_argument(
@@ -80,9 +95,38 @@ def dask_map(address: str) -> tuple[Any, Any]:
     return fmap, close
 
 
+def tuned_profile_yaml(profile: str, gains: dict[str, float], defaults: dict[str, float]) -> str:
+    """The profile ``profile`` (a built-in name or a YAML file) with the tuned ki_u, ki_r; the
+    other gains, for the mission's ``control:`` and ``guidance:`` blocks, in the header."""
+    import yaml
+
+    from ..tune import INTEGRAL
+
+    if profile in PROFILES and not Path(profile).is_file():
+        data: dict[str, Any] = {"base": profile, "name": f"{profile}-tuned"}
+    else:
+        data = dict(yaml.safe_load(Path(profile).read_text()) or {})
+        data["name"] = f"{data.get('name', Path(profile).stem)}-tuned"
+    for k in INTEGRAL:
+        if k in gains:
+            data[k] = round(float(gains[k]), 6)
+    head = ["# Tuned by usv-companion tune; put these into the mission:"]
+    head.append(
+        "#   control:  {" + ", ".join(f"{k}: {gains[k]:.4g}" for k in ("k1", "k2", "k3")) + "}"
+    )
+    head.append(
+        "#   guidance: {"
+        + ", ".join(f"{k}: {gains[k]:.4g}" for k in ("l1", "l2", "l3", "l4"))
+        + "}"
+    )
+    head.append("# defaults were: " + ", ".join(f"{k} {v:.4g}" for k, v in defaults.items()))
+    return "\n".join(head) + "\n" + yaml.safe_dump(data, sort_keys=False)
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import tune as tn
 
+    check_output_file(args.out, "--out")
     vessel = load_vessel(args.profile)
     if args.starts < 1 or args.trials < 1:
         raise UsvError("--starts and --trials must be at least 1")
@@ -94,10 +138,11 @@ def run(args: argparse.Namespace) -> int:
         path, u_d = m.path, m.u_d
         if not isinstance(m.guidance, ImprovedLOS):
             raise UsvError(f"tune searches the improved LOS; the mission uses {m.guidance.name}")
-        defaults = tn.default_gains(m.gains, m.guidance)
+        law_gains, lookahead = m.gains, m.guidance
     else:
         path, u_d = Line((0.0, 0.0), (400.0, 400.0)), args.speed
-        defaults = tn.default_gains(BacksteppingGains(), ImprovedLOS())
+        law_gains, lookahead = BacksteppingGains(), ImprovedLOS()
+    defaults = tn.default_gains(law_gains, lookahead, vessel)
     sc = tn.monte_carlo(
         path,
         u_d,
@@ -113,17 +158,26 @@ def run(args: argparse.Namespace) -> int:
         chunks = max(2, min(args.starts, 8))
     try:
         res = tn.tune(
-            sc, defaults, n_trials=args.trials, seed=args.seed, n_chunks=chunks, map_fn=fmap
+            sc,
+            defaults,
+            n_trials=args.trials,
+            seed=args.seed,
+            n_chunks=chunks,
+            map_fn=fmap,
+            hold=tn.INTEGRAL if args.no_integral else (),
         )
     finally:
         if close is not None:
             close()
+    if args.out:
+        Path(args.out).write_text(tuned_profile_yaml(args.profile, res.gains, res.defaults))
     if args.json:
         print(json.dumps(res.__dict__))
         return 0
     print(f"{'gain':<5} {'default':>10} {'tuned':>10}")
     for k in tn.SPACE:
-        print(f"{k:<5} {res.defaults[k]:10.4g} {res.gains[k]:10.4g}")
+        if k in res.gains:
+            print(f"{k:<5} {res.defaults[k]:10.4g} {res.gains[k]:10.4g}")
     print(
         f"converged: default {100 * res.converged_default:.0f} %, tuned "
         f"{100 * res.converged:.0f} % of {args.starts} starts"
@@ -131,4 +185,10 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"mean |y_e|: default {res.iae_default:.3f} m, tuned {res.iae:.3f} m ({res.trials} trials)"
     )
+    print(
+        f"steady RMS y_e (last quarter): default {res.steady_rms_default:.4f} m, tuned "
+        f"{res.steady_rms:.4f} m"
+    )
+    if args.out:
+        print(f"profile written to {args.out}")
     return 0
