@@ -90,6 +90,7 @@ UNITS = {
     "T_a": "s",
 }
 LAG_BOUNDS_S = (1e-3, 5.0)  # actuator lag searched in this range (s)
+LAG_FLOOR_DT = 0.1  # and not below this fraction of the log's sample interval (-)
 QUADRATIC_GAIN = 0.05  # held-out improvement a quadratic damping law must bring (-)
 SMOOTH_WINDOW = 9  # samples of the local quadratic fit of the segments' initial states (-)
 SEARCH_FACTOR = 30.0  # each parameter searched within start / 30 .. start * 30 (-)
@@ -140,6 +141,22 @@ class Model:
 
     def names(self) -> tuple[str, ...]:
         return model_names(self.kind, self.damping)
+
+
+def with_dead_zone(record: Record, dead_zone_us: float) -> Record:
+    """The record's commands as the autopilot reads them through its RC dead zone (RCn_DZ,
+    allocation (A3): ``RC_Channel::pwm_to_angle_dz_trim``): a command within ``dead_zone_us``
+    of trim is 0, and the rest is rescaled to full scale. ArduPilot Rover's default is 30 us
+    on the steering and throttle channels, 6 % of half range: left out, the fit would take a
+    small throttle for a weak thruster."""
+    if dead_zone_us <= 0.0:
+        return record
+
+    def through(c: np.ndarray) -> np.ndarray:
+        pwm = [allocation.normalised_to_pwm(v) for v in c.tolist()]
+        return np.array([allocation.pwm_to_normalised(p, dead_zone=dead_zone_us) for p in pwm])
+
+    return replace(record, throttle=through(record.throttle), steering=through(record.steering))
 
 
 def model_names(kind: str, damping: str) -> tuple[str, ...]:
@@ -268,6 +285,30 @@ def initial_states(record: Record) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out  # type: ignore[return-value]
 
 
+RK4_STABLE_H_LAMBDA = 2.0  # RK4 is stable for h lambda < 2.78 on a real pole; a margin (-)
+MAX_SUBSTEPS = 16  # a bound on the RK4 steps per sample (-)
+
+
+def stable_substeps(hull: tuple[float, ...], record: Record) -> int:
+    """RK4 steps per sample that keep the fastest pole of (I1) stable.
+
+    A boat with (almost) no yaw inertia, such as ArduPilot's SITL (yaw rate set by the rudder
+    at once), fits to m33/d33 of a few hundredths of a second: at 2 steps per 0.1 s sample,
+    h / T > 2.78 and RK4 diverges (NaN predictions, a stuck fit). The poles of the damping
+    are -(d_ii + 2 d_iiq |nu_i|max) / m_ii (the quadratic term's slope at the log's largest
+    speed).
+    """
+    m11, m22, m33, d11, d22, d33, q11, q22, q33 = hull
+    lam = max(
+        (d11 + 2.0 * q11 * float(np.max(np.abs(record.u)))) / m11,
+        (d22 + 2.0 * q22 * float(np.max(np.abs(record.v)))) / m22,
+        (d33 + 2.0 * q33 * float(np.max(np.abs(record.r)))) / m33,
+    )
+    if not math.isfinite(lam):
+        return MAX_SUBSTEPS
+    return int(min(MAX_SUBSTEPS, max(1, math.ceil(record.dt * lam / RK4_STABLE_H_LAMBDA))))
+
+
 def simulate_segments(
     model: Model,
     record: Record,
@@ -288,6 +329,7 @@ def simulate_segments(
     u0, v0, r0 = initial_states(record)
     u, v, r = u0[starts].copy(), v0[starts].copy(), r0[starts].copy()
     out = np.empty((3, len(starts), horizon))
+    substeps = max(substeps, stable_substeps(hull, record))
     h = record.dt / substeps
     for k in range(horizon):
         idx = starts + k
@@ -349,6 +391,7 @@ class Estimate:
     low: float
     high: float
     fixed: bool = False
+    at_bound: bool = False  # the fit stopped on the edge of its search range: no interval
 
     @property
     def half_width_pct(self) -> float:
@@ -530,6 +573,9 @@ def fit(
     holdout: float = 0.3,
     asymmetry: float | None = None,
     start: Mapping[str, float] | None = None,
+    *,
+    linear: FitResult | None = None,
+    both_starts: bool = True,
 ) -> FitResult:
     """Fit (I1)-(I3) to ``record`` by (I4); see the module docstring.
 
@@ -544,6 +590,15 @@ def fit(
     holdout : fraction of the log, at its end, kept out of the fit.
     asymmetry : MOT_THST_ASYM of a skid boat's mixer; None: F_fwd / F_rev of the model.
     start : starting values overriding those derived from ``prior``.
+    linear : for quadratic damping without ``start``, the linear fit of the same log (fitted
+        here when None): quadratic damping is fitted from two starts, the regression's and the
+        linear fit's damping split between the two terms (:func:`quadratic_start`), and the
+        one that predicts the held-out part better is kept (the lower cost without one). The
+        regression alone confuses u with u|u| when the log is mostly ahead (collinear
+        columns), and the search box around a poor start can hold the fit there (ArduPilot's
+        SITL motorboat); the split alone lands elsewhere on other logs (tests/test_identify.py,
+        the quadratic rudder boat).
+    both_starts : False: the regression's start only (how the two starts are fitted).
 
     Raises
     ------
@@ -571,6 +626,15 @@ def fit(
             "a log fixes the model only up to one scale: give the mass (--fix m11=KG, the "
             "mass plus ~5-10 % surge added mass) or the bollard pull (--fix F_fwd=N)"
         )
+    if start is None and damping == "quadratic" and both_starts:
+        args = (record, prior, kind, damping, fixed, horizon_s, holdout, asymmetry)
+        if linear is None:
+            lin_names = set(model_names(kind, "linear"))
+            lin_fixed = {k: v for k, v in fixed.items() if k in lin_names}
+            linear = fit(record, prior, kind, "linear", lin_fixed, horizon_s, holdout, asymmetry)
+        from_regression = fit(*args, both_starts=False)
+        from_linear = fit(*args, quadratic_start(linear.model, record))
+        return min(from_regression, from_linear, key=_selection_key)
     if start is None:
         try:
             p0 = equation_error_start(record, prior, kind, damping, fixed, asymmetry)
@@ -612,7 +676,11 @@ def fit(
     hi = theta0 + math.log(SEARCH_FACTOR)
     if LAG in free:
         j = free.index(LAG)
-        lo[j] = max(lo[j], math.log(LAG_BOUNDS_S[0]))
+        # below a tenth of the sample interval a lag is invisible in the log (1 - exp(-10) of
+        # each command step arrives within the sample): a lower bound there, not at 1 ms,
+        # lets the fit of a lag-free actuator stop on the bound instead of wandering a flat
+        # valley to max_nfev (ArduPilot's steering: 1400 evaluations, 6 min, before)
+        lo[j] = max(lo[j], math.log(max(LAG_BOUNDS_S[0], LAG_FLOOR_DT * record.dt)))
         hi[j] = min(hi[j], math.log(LAG_BOUNDS_S[1]))
         theta0[j] = min(max(theta0[j], lo[j] + 1e-6), hi[j] - 1e-6)
     if horizon_s > 2.0 * WARM_HORIZON_S:
@@ -635,18 +703,28 @@ def fit(
     rss = float(res @ res)
     s2 = rss / max(1, n_res - n_free)
     jac = sol.jac
+    # a parameter the log does not move (a zero Jacobian column: a lag far below the sample
+    # interval, a term pinned at the box) has no interval; the others are inverted without it
+    norms = np.linalg.norm(jac, axis=0)
+    seen = norms > 1e-9 * max(float(np.max(norms)), 1e-300)
+    sig = np.full(n_free, np.nan)
     try:
-        cov = s2 * np.linalg.inv(jac.T @ jac)
-        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        js = jac[:, seen]
+        cov = s2 * np.linalg.inv(js.T @ js)
+        sig[seen] = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     except np.linalg.LinAlgError:
-        sig = np.full(n_free, np.nan)
+        pass
     estimates = []
     for nm in names:
         val = model.params[nm]
         if nm in fixed:
             estimates.append(Estimate(nm, val, val, val, fixed=True))
             continue
-        w = min(Z95 * float(sig[free.index(nm)]), 700.0)  # NaN stays NaN; inf stays finite
+        j = free.index(nm)
+        if sol.active_mask[j] != 0:  # on a bound (a lag below the floor): not determined
+            estimates.append(Estimate(nm, val, math.nan, math.nan, at_bound=True))
+            continue
+        w = min(Z95 * float(sig[j]), 700.0)  # NaN stays NaN; inf stays finite
         estimates.append(Estimate(nm, val, val * math.exp(-w), val * math.exp(w)))
     with np.errstate(all="ignore"):
         pred_train = simulate_segments(model, record, train, horizon)
@@ -686,7 +764,11 @@ def identify(
     than ``QUADRATIC_GAIN`` (5 %) and lowers the AIC too; with no held-out part, AIC alone. The
     others are kept in ``alternatives`` for the report.
     """
-    fits = [fit(record, prior, kind, d, **kwargs) for d in dampings]
+    fits: list[FitResult] = []
+    for d in dampings:
+        done = [f for f in fits if f.model.damping == "linear"]
+        extra = {"linear": done[0]} if d == "quadratic" and done else {}
+        fits.append(fit(record, prior, kind, d, **kwargs, **extra))
     best = fits[0]
     for f in fits[1:]:  # in order of complexity: a richer law must earn its parameters
         s_new, s_best = f.holdout_score(), best.holdout_score()
@@ -697,6 +779,30 @@ def identify(
         if better:
             best = f
     return replace(best, alternatives=tuple(f for f in fits if f is not best))
+
+
+def _selection_key(f: FitResult) -> tuple[float, float]:
+    """Order of two fits of one model: held-out score, then cost (NaN scores last)."""
+    score = f.holdout_score()
+    return (score if math.isfinite(score) else math.inf, f.cost)
+
+
+def quadratic_start(linear: Model, record: Record) -> dict[str, float]:
+    """A start for quadratic damping from a linear fit: each linear coefficient d split in
+    half, d/2 + (d/2 / |nu|_ref) |nu|, so the damping at the log's typical speed (as in
+    :func:`linearised_damping`) is unchanged."""
+    p = dict(linear.params)
+    ahead = record.u[record.u > 0.1]
+    refs = {
+        "1": float(np.mean(ahead)) if len(ahead) else float(np.sqrt(np.mean(record.u**2))),
+        "2": float(np.sqrt(np.mean(record.v**2))),
+        "3": float(np.sqrt(np.mean(record.r**2))),
+    }
+    for i, ref in refs.items():
+        d = p[f"d{i}{i}"]
+        p[f"d{i}{i}"] = 0.5 * d
+        p[f"d{i}{i}q"] = 0.5 * d / max(ref, 1e-3)
+    return p
 
 
 # --- the result as a vessel profile -------------------------------------------------------------

@@ -225,7 +225,7 @@ def report_text(result: FitResult) -> str:
         f"{'parameter':<10} {'value':>12} {'95% low':>12} {'95% high':>12}  unit",
     ]
     for e in result.estimates:
-        mark = "  (fixed)" if e.fixed else ""
+        mark = "  (fixed)" if e.fixed else "  (at the edge of its range)" if e.at_bound else ""
         lines.append(
             f"{e.name:<10} {e.value:12.5g} {e.low:12.5g} {e.high:12.5g}  {UNITS[e.name]}{mark}"
         )

@@ -51,27 +51,31 @@ HOMING_DONE_DEG = 15.0  # a homing turn ends with the bow this close to the bear
 HOMING_STEERING = 0.5  # steering of a homing turn, normalised (-)
 
 
-def default_programme(scale: float = 1.0, throttle: float = 1.0) -> tuple[Manoeuvre, ...]:
+def default_programme(
+    scale: float = 1.0, throttle: float = 1.0, steering: float = 1.0
+) -> tuple[Manoeuvre, ...]:
     """Speed steps, astern, 10/10 and 20/20 zig-zags, turning circles both ways, repeated steps.
 
     Every kind of manoeuvre comes before the last 30 % (the part held out of the fit), and the
     held-out part has its own mixture. ``scale`` multiplies every duration (1.0: 170 s);
     ``throttle`` (0, 1] every throttle (1.0: steps up to full throttle), for a boat whose full
     throttle is faster than the water (or ``--max-speed``) allows: its steady speeds then span
-    what it will sail at.
+    what it will sail at; ``steering`` (0, 1] every steering amplitude, for a boat that turns
+    on a few metres at full rudder (ArduPilot's SITL motorboat: 1.8 m).
     """
-    if not 0.0 < throttle <= 1.0:
-        raise IdentifyError(f"the throttle fraction must be in (0, 1], got {throttle!r}")
-    s, k = scale, throttle
+    for name, value in (("throttle", throttle), ("steering", steering)):
+        if not 0.0 < value <= 1.0:
+            raise IdentifyError(f"the {name} fraction must be in (0, 1], got {value!r}")
+    s, k, a = scale, throttle, steering
     return (
         Manoeuvre(f"speed {0.3 * k:.2g}", "hold", 15 * s, 0.3 * k),
         Manoeuvre(f"speed {0.7 * k:.2g}", "hold", 15 * s, 0.7 * k),
         Manoeuvre(f"speed {1.0 * k:.2g}", "hold", 15 * s, 1.0 * k),
         Manoeuvre("astern", "hold", 10 * s, -0.6 * k),
-        Manoeuvre("zig-zag 10/10", "zigzag", 25 * s, 0.7 * k, 0.3, 10.0),
-        Manoeuvre("circle starboard", "circle", 20 * s, 0.6 * k, 0.8),
-        Manoeuvre("zig-zag 20/20", "zigzag", 25 * s, 0.7 * k, 0.6, 20.0),
-        Manoeuvre("circle port", "circle", 20 * s, 0.6 * k, -0.8),
+        Manoeuvre("zig-zag 10/10", "zigzag", 25 * s, 0.7 * k, 0.3 * a, 10.0),
+        Manoeuvre("circle starboard", "circle", 20 * s, 0.6 * k, 0.8 * a),
+        Manoeuvre("zig-zag 20/20", "zigzag", 25 * s, 0.7 * k, 0.6 * a, 20.0),
+        Manoeuvre("circle port", "circle", 20 * s, 0.6 * k, -0.8 * a),
         Manoeuvre(f"speed {0.4 * k:.2g}", "hold", 10 * s, 0.4 * k),
         Manoeuvre("astern", "hold", 8 * s, -0.5 * k),
         Manoeuvre("stop", "hold", 7 * s, 0.0),

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import IdentifyError
-from ..identify import DAMPINGS, KINDS, identify, profile_fields
+from ..identify import DAMPINGS, KINDS, identify, profile_fields, with_dead_zone
 from ..identify_io import plot_fit, profile_yaml, read_log, report_text
 from ..vessel_io import load_vessel
 from .outputs import check_output_file, require_matplotlib
@@ -53,6 +53,13 @@ def register(sub: Any) -> None:
         type=float,
         default=1.0,
         help="multiply every throttle of the programme, (0, 1] (default 1: steps up to full)",
+    )
+    live.add_argument(
+        "--steering",
+        type=float,
+        default=1.0,
+        help="multiply every steering amplitude, (0, 1] (default 1), for a boat that turns "
+        "tightly at full rudder",
     )
     live.add_argument(
         "--home-radius",
@@ -106,6 +113,14 @@ def register(sub: Any) -> None:
         default="auto",
         help="auto: fit both, keep quadratic only where it predicts better",
     )
+    p.add_argument(
+        "--dead-zone",
+        type=float,
+        default=0.0,
+        metavar="US",
+        help="the autopilot's RC dead zone on steering and throttle (RC1_DZ, RC3_DZ), us: "
+        "the logged commands are read through it (default 0; ArduPilot Rover's is 30)",
+    )
     p.add_argument("--horizon", type=float, default=3.0, help="segment length, s (default 3)")
     p.add_argument(
         "--holdout",
@@ -144,8 +159,9 @@ def fly(args: argparse.Namespace) -> str:
     for name in ("radius", "max_speed", "scale", "rate", "telemetry_timeout"):
         if not getattr(args, name) > 0:
             raise IdentifyError(f"--{name.replace('_', '-')} must be positive")
-    if not 0.0 < args.throttle <= 1.0:
-        raise IdentifyError(f"--throttle must be in (0, 1], got {args.throttle:g}")
+    for name in ("throttle", "steering"):
+        if not 0.0 < getattr(args, name) <= 1.0:
+            raise IdentifyError(f"--{name} must be in (0, 1], got {getattr(args, name):g}")
     if args.home_radius is not None and not 0.0 < args.home_radius <= args.radius:
         raise IdentifyError(f"--home-radius must be in (0, --radius], got {args.home_radius:g}")
     log_path = args.log or "identify-live.csv"
@@ -161,6 +177,7 @@ def fly(args: argparse.Namespace) -> str:
         telemetry_timeout_s=args.telemetry_timeout,
         tlog=args.tlog,
         throttle=args.throttle,
+        steering=args.steering,
         home_radius_m=args.home_radius,
     )
     fly_live(opts, log_path, lambda text: print(text, flush=True))
@@ -182,7 +199,9 @@ def run(args: argparse.Namespace) -> int:
     elif args.log is None:
         raise IdentifyError("give a LOG to fit, or --live --connect URL to fly one")
     log_vessel = load_vessel(args.log_vessel) if args.log_vessel else prior
-    record = read_log(args.log, log_vessel)
+    if not 0.0 <= args.dead_zone < 500.0:
+        raise IdentifyError(f"--dead-zone must be in [0, 500) us, got {args.dead_zone:g}")
+    record = with_dead_zone(read_log(args.log, log_vessel), args.dead_zone)
     dampings = DAMPINGS if args.damping == "auto" else (args.damping,)
     result = identify(
         record,
@@ -207,7 +226,13 @@ def run(args: argparse.Namespace) -> int:
                     "model": result.model.kind,
                     "damping": result.model.damping,
                     "parameters": {
-                        e.name: {"value": e.value, "low": e.low, "high": e.high, "fixed": e.fixed}
+                        e.name: {
+                            "value": e.value,
+                            "low": e.low,
+                            "high": e.high,
+                            "fixed": e.fixed,
+                            "at_bound": e.at_bound,
+                        }
                         for e in result.estimates
                     },
                     "train_rms": dict(zip("uvr", result.train_rms, strict=True)),

@@ -43,7 +43,7 @@ from .. import allocation
 from ..clock import Clock, MonotonicClock
 from ..daemon.session import STREAMS
 from ..errors import IdentifyError
-from ..manoeuvres import Programme, default_programme
+from ..manoeuvres import HOMING_STEERING, Programme, default_programme
 from ..mavlink.link import Link, MAVMessage, mavlink2, parse_endpoint
 from ..mavlink.setpoints import mode_name, rc_override, rc_release
 from ..mavlink.telemetry import Telemetry
@@ -73,6 +73,7 @@ class LiveOptions:
     tlog: str | None = None
     telemetry_rate_hz: float = 10.0  # ATTITUDE, GLOBAL_POSITION_INT, LOCAL_POSITION_NED asked at
     throttle: float = 1.0  # fraction every throttle of the programme is multiplied by
+    steering: float = 1.0  # fraction every steering amplitude (and the homing turn's) is
     home_radius_m: float | None = None  # homing turns beyond this (None: 60 % of radius_m)
 
     @property
@@ -340,7 +341,9 @@ class LiveFlight:
     async def _programme(self, result: LiveResult, link_task: asyncio.Task[Any]) -> str | None:
         opts = self.opts
         programme = Programme(
-            default_programme(opts.scale, opts.throttle), home_radius_m=opts.homing_radius_m
+            default_programme(opts.scale, opts.throttle, opts.steering),
+            home_radius_m=opts.homing_radius_m,
+            homing_steering=HOMING_STEERING * opts.steering,
         )
         vs = self.telemetry.state
         assert vs is not None
@@ -352,7 +355,7 @@ class LiveFlight:
         self.say(
             f"identify: flying {programme.duration_s:.0f} s of manoeuvres, radius "
             f"{opts.radius_m:g} m (homing turns beyond {opts.homing_radius_m:g} m), max speed "
-            f"{opts.max_speed_m_s:g} m/s, throttle x{opts.throttle:g}"
+            f"{opts.max_speed_m_s:g} m/s, throttle x{opts.throttle:g}, steering x{opts.steering:g}"
         )
         while True:
             now = self.clock.now()
