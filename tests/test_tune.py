@@ -111,3 +111,14 @@ def test_cli_reports_the_steady_rms_and_writes_a_profile_that_loads(tmp_path, ca
     tuned = load_vessel(str(out))
     assert tuned.name == "otter-tuned" and tuned.m11 == OTTER.m11
     assert "control:" in out.read_text() and "guidance:" in out.read_text()
+
+
+def test_latency_makes_the_law_see_an_old_state_and_costs_accuracy() -> None:
+    sc = _scenario(n=2, duration=60.0)
+    late = tn.Scenario(**{**sc.__dict__, "latency_s": 0.5})
+    now = tn.fly(sc, MILD, [0, 1])
+    delayed = tn.fly(late, MILD, [0, 1])
+    assert now.shape == delayed.shape == (2, 3)
+    # the same starts and noise draws; only the delay differs: the IAE is not the same
+    assert not np.allclose(now[:, 1], delayed[:, 1])
+    assert delayed[:, 1].mean() > now[:, 1].mean()

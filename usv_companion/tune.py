@@ -13,7 +13,15 @@ candidate::
 
 where f_conv is the fraction of starts that converge (|y_e| < 0.1 m from some time to the end,
 ``BatchResult.metrics`` settle_s) and IAE/T the mean absolute cross-track error (m) over the run:
-convergence first, then accuracy. Optuna's TPE sampler (seeded) minimises J over log-uniform
+convergence first, then accuracy. With ``latency_s`` the law sees each start's state that
+old (rounded to control steps), noise added::
+
+    y_meas(t) = y(t - latency_s) + n                                                  (T2)
+
+the delay of telemetry and set-points a real autopilot link adds (on ArduPilot's SITL about
+0.1-0.2 s): gains tuned on a delay-free model are stiffer than such a loop takes.
+
+Optuna's TPE sampler (seeded) minimises J over log-uniform
 ranges. The Monte Carlo draws are fixed for the whole search (common random numbers), so two
 candidates are compared on the same starts.
 
@@ -76,6 +84,7 @@ class Scenario:
     noise: tuple[float, float, float]  # std of position (m), velocity (m/s), heading (rad)
     seed: int = 0
     control_dt: float = 0.05
+    latency_s: float = 0.0  # the law sees the state this old (telemetry and set-point delay)
 
 
 def monte_carlo(
@@ -89,6 +98,7 @@ def monte_carlo(
     current_m_s: float = 0.1,
     noise: tuple[float, float, float] = (0.05, 0.02, 0.005),
     n_currents: int = 4,
+    latency_s: float = 0.0,
 ) -> Scenario:
     """``n`` starts near the path's start: lateral offset up to ``offset_m`` either side, along
     offset up to 10 m, heading within +-90 deg of the path, speed 0..u_d, a current of up to
@@ -110,7 +120,17 @@ def monte_carlo(
         psi = chi + rng.uniform(-0.5 * math.pi, 0.5 * math.pi)
         starts.append((x, y, psi, rng.uniform(0.0, u_d), 0.0, 0.0))
         currents.append(pool[k % len(pool)])
-    return Scenario(path, u_d, vessel, duration_s, tuple(starts), tuple(currents), noise, seed)
+    return Scenario(
+        path,
+        u_d,
+        vessel,
+        duration_s,
+        tuple(starts),
+        tuple(currents),
+        noise,
+        seed,
+        latency_s=latency_s,
+    )
 
 
 @dataclass(frozen=True)
@@ -191,8 +211,20 @@ def fly(scenario: Scenario, gains: Mapping[str, float], indices: Sequence[int]) 
         init = InitialStates(*(a.copy() for a in arr))
         rng = np.random.default_rng(scenario.seed * 7919 + idx[0])
 
-        def sensor(_t: float, st: tuple[Any, ...], rng: Any = rng) -> tuple[Any, ...]:
-            x, y, psi, u, v, r = st
+        delay = max(0, round(scenario.latency_s / scenario.control_dt))
+        past: list[tuple[Any, ...]] = []
+
+        def sensor(
+            _t: float,
+            st: tuple[Any, ...],
+            rng: Any = rng,
+            past: list[tuple[Any, ...]] = past,
+            delay: int = delay,
+        ) -> tuple[Any, ...]:
+            # (T2): the state ``delay`` control steps old, with noise
+            past.append(tuple(np.array(a, copy=True) for a in st))
+            del past[: -(delay + 1)]
+            x, y, psi, u, v, r = past[0]
             m = len(x)
             return (
                 x + rng.normal(0, sp, m),

@@ -1,6 +1,6 @@
 # Tuned by usv-companion tune; put these into the mission:
-#   control:  {k1: 5.167, k2: 34.34, k3: 22.97}
-#   guidance: {l1: 39.88, l2: 1.007, l3: 0.8444, l4: 34.94}
+#   control:  {k1: 8.863, k2: 24.16, k3: 14.9}
+#   guidance: {l1: 48.91, l2: 0.3774, l3: 1.569, l4: 13.06}
 # defaults were: ki_u 4, ki_r 4, k1 10, k2 20, k3 20, l1 10, l2 0.5, l3 1, l4 20
 name: ardupilot-motorboat-identified-tuned
 m11: 1.0
@@ -18,6 +18,6 @@ full_scale_tau_u: 18.485758
 tau_u_max: 18.485758
 tau_u_min: -20.8621
 actuator_lag_s: 0.01
-ki_u: 0.909322
-ki_r: 25.693829
+ki_u: 6.776674
+ki_r: 35.385267
 source: usv-companion identify

@@ -48,6 +48,14 @@ def register(sub: Any) -> None:
         help="largest current of the Monte Carlo, m/s (default 0)",
     )
     p.add_argument(
+        "--latency",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the law sees the state this old, s (default 0): the delay of the autopilot "
+        "link (ArduPilot's SITL: ~0.15)",
+    )
+    p.add_argument(
         "--no-integral",
         action="store_true",
         help="hold the profile's integral gains ki_u, ki_r (default: search them too)",
@@ -130,6 +138,8 @@ def run(args: argparse.Namespace) -> int:
     vessel = load_vessel(args.profile)
     if args.starts < 1 or args.trials < 1:
         raise UsvError("--starts and --trials must be at least 1")
+    if not 0.0 <= args.latency < 5.0:
+        raise UsvError(f"--latency must be in [0, 5) s, got {args.latency:g}")
     if args.mission:
         from ..bundled import resolve_mission
         from ..mission.loader import load_mission
@@ -151,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration_s=args.duration,
         current_m_s=args.current,
+        latency_s=args.latency,
     )
     fmap, close, chunks = tn.serial_map, None, 1
     if args.cluster:
