@@ -29,10 +29,10 @@ if __name__ == "__main__":
     ch = tn.map_chunks(check, res.gains, 1)
     chd = tn.map_chunks(check, res.defaults, 1)
     print(
-        "| gains | k1 | k2 | k3 | l1 | l2 | l3 | l4 | converged (tuning MC) | mean |y_e| (m) "
-        "| converged (unseen MC) | mean |y_e| unseen (m) |"
+        "| gains | k1 | k2 | k3 | l1 | l2 | l3 | l4 | ki_u | ki_r | converged (tuning MC) "
+        "| mean |y_e| (m) | converged (unseen MC) | mean |y_e| unseen (m) |"
     )
-    print("|---|" + "---:|" * 11)
+    print("|---|" + "---:|" * 13)
     for label, g, c, i, c2, i2 in (
         (
             "paper (default)",
@@ -44,6 +44,10 @@ if __name__ == "__main__":
         ),
         ("tuned", res.gains, res.converged, res.iae, ch[:, 0].mean(), ch[:, 1].mean()),
     ):
-        vals = " | ".join(f"{g[k]:.3g}" for k in ("k1", "k2", "k3", "l1", "l2", "l3", "l4"))
+        vals = " | ".join(f"{g[k]:.3g}" for k in tn.SPACE)
         print(f"| {label} | {vals} | {100 * c:.0f} % | {i:.3f} | {100 * c2:.0f} % | {i2:.3f} |")
+    print(
+        f"\nsteady RMS y_e (last quarter, tuning MC): default {res.steady_rms_default:.4f} m, "
+        f"tuned {res.steady_rms:.4f} m"
+    )
     print(f"\n{res.trials} trials, {wall:.0f} s wall-clock")
