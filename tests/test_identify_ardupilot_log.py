@@ -48,3 +48,20 @@ def test_a_lag_free_actuator_fit_stops_at_the_lag_floor_and_finds_the_physics() 
     top = (-p["d11"] + math.sqrt(p["d11"] ** 2 + 4 * p["d11q"] * p["F_fwd"])) / (2 * p["d11q"])
     assert abs(top / TOP_SPEED_M_S - 1.0) < 0.1, top
     assert res.holdout_rms[0] < 0.3 and res.holdout_rms[2] < 0.35
+
+
+def test_a_non_physical_regression_start_of_the_rudder_falls_back_to_the_prior() -> None:
+    # 85 s log where the regression's yaw row gives c_r <= 0: before, the fit started at
+    # 1e-6 and its search box held c_r there (turn rate 0.01 rad/s for the SITL's 2.6)
+    rec = idf.with_dead_zone(read_log(str(LOG.with_name("ardupilot-motorboat-short-live.csv"))), 30)
+    start = idf.equation_error_start(
+        rec, ARDUPILOT_MOTORBOAT, "rudder", "linear", NO_SIDESLIP_NO_YAW_INERTIA, None
+    )
+    assert start["c_r"] == pytest.approx(ARDUPILOT_MOTORBOAT.rudder_moment_coeff, rel=1e-6)
+    res = idf.fit(rec, ARDUPILOT_MOTORBOAT, "rudder", "quadratic", fixed=NO_SIDESLIP_NO_YAW_INERTIA)
+    p = res.model.params
+    u = 4.5  # m/s; the SITL turns at 2 u sin(17.5 deg) / (1.8 m sin 35 deg) at half rudder
+    munk = (p["m22"] - p["m11"]) * p["m11"] * u * u / p["d22"]
+    r_fit = p["c_r"] * u * u * 0.5 / (p["d33"] - munk)
+    r_sitl = 2 * u * math.sin(math.radians(17.5)) / (1.8 * math.sin(math.radians(35.0)))
+    assert 0.6 * r_sitl < r_fit < 1.4 * r_sitl, (r_fit, r_sitl)

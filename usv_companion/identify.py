@@ -541,13 +541,18 @@ def equation_error_start(
                     d22q=max(cv[2] * m22, 1e-4 * p["d22"]),
                     d33q=max(cr[-1] * m33, 1e-4 * p["d33"]),
                 )
+            # a yaw actuator coefficient the regression gets <= 0 (not physical: the yaw rows of
+            # a boat without yaw inertia are impulses at each steering step) is started from
+            # the prior's, relative to m33 (else the search box around 1e-6 holds it at 0)
+            prior_yaw = _prior_yaw_gain(prior, kind) * m33 / (prior.m33 / prior.m11)
             if kind == "skid":
-                # tau_r = y (F_fwd mp + F_rev mn): each coefficient is y F / m33
-                p["y"] = max(cr[2] * m33 / p["F_fwd"], 1e-3)
+                # tau_r = y (F_fwd mp + F_rev mn): each coefficient is y F / m33; a lever arm
+                # in metres falls back to the prior's as it is
+                p["y"] = cr[2] * m33 / p["F_fwd"] if cr[2] > 0 else _prior_yaw_gain(prior, kind)
             elif kind == "steer-throttle":
-                p["K_r"] = max(cr[2] * m33, 1e-6)
+                p["K_r"] = cr[2] * m33 if cr[2] > 0 else prior_yaw
             else:
-                p["c_r"] = max(cr[2] * m33, 1e-6)
+                p["c_r"] = cr[2] * m33 if cr[2] > 0 else prior_yaw
             best = (rss, p)
     assert best is not None
     p = best[1]
@@ -559,8 +564,35 @@ def equation_error_start(
                 if n not in ("y", LAG):
                     p[n] *= k
             break
+    # a row of (I1) determines its terms only relative to its inertia (or its damping): when
+    # that one is fixed from outside, the row's other terms follow it, so the start keeps the
+    # regression's time constant and actuator gain (a fixed m33 beside the regression's own
+    # m33 would otherwise divide the rudder's effect by their ratio: ArduPilot's SITL, where
+    # the yaw rate has no inertia and m33 is fixed, started c_r 100 times too small)
+    rows = (
+        (("m33", "d33"), ("m33", "d33", "d33q", "c_r", "K_r", "y")),
+        (("m22", "d22"), ("m22", "d22", "d22q")),
+    )
+    for anchors, members in rows:
+        anchor = next((a for a in anchors if a in fixed and p.get(a, 0.0) > 0.0), None)
+        if anchor is None:
+            continue
+        k = fixed[anchor] / p[anchor]
+        for n in members:
+            if n in p and n not in fixed:
+                p[n] *= k
     p.update(fixed)
     return p
+
+
+def _prior_yaw_gain(prior: VesselModel, kind: str) -> float:
+    """The prior's yaw actuator coefficient of ``kind`` per kg of m11 (for skid the lever
+    arm y, in m, as it is)."""
+    if kind == "rudder" and prior.propulsion == "rudder" and prior.rudder_moment_coeff > 0:
+        return prior.rudder_moment_coeff / prior.m11
+    start = initial_params(prior, kind, "linear")
+    name = {"skid": "y", "steer-throttle": "K_r", "rudder": "c_r"}[kind]
+    return start[name] / (1.0 if name == "y" else prior.m11)
 
 
 def fit(
