@@ -304,8 +304,37 @@ ARDUPILOT_MOTORBOAT = VesselModel(
     ),
 )
 
+# ArduPilot's SITL motorboat-skid (the same SIM_Sailboat.cpp hull, frame "motorboat-skid",
+# rover-skid.parm: SERVO1/3 = ThrottleLeft/Right): the rudder profile above with twin thrusters.
+#   surge  m u_dot = 25 (thr_L + thr_R) - 0.5 u|u|  (throttle_force = 0.5 (L + R) x 50): each
+#          motor 25 N ahead and astern, 50 N together, the same top speed as the rudder frame;
+#   yaw    the SIM's steering is thr_L - thr_R, through the same turning circle as the rudder,
+#          r = (2 / 1.8) u sin(35 steer deg) / sin(35 deg) (about 1.18 u steer for small
+#          steer), and 5 pi deg/s x steer at rest (it turns on the spot, slowly).
+# In the law's linear skid model tau_r = (F_L - F_R) y = 25 y steer with y = 0.5 m (a scale)
+# and steady r = tau_r / d33; matched at u0 = 5 m/s (r = 5.9 steer): d33 = 12.5 / 5.9 = 2.12
+# N m s, m33 = 0.05 s x d33 as for the rudder. Below u0 the real yaw gain is u/u0 of the
+# model's (5x lower at 1 m/s): a sluggish loop that ki_r trims, rather than one too stiff at
+# 5 m/s. Masses, surge damping and integral gains are the rudder profile's.
+ARDUPILOT_MOTORBOAT_SKID = replace(
+    ARDUPILOT_MOTORBOAT,
+    name="ardupilot-motorboat-skid",
+    m33=0.106,  # kg m^2, d33 x 0.05 s
+    d33=2.12,  # N m s, yaw gain matched at 5 m/s (see above)
+    full_scale_tau_r=2 * 25.0 * 0.5,  # N m, 25 N each side, y = 0.5 m
+    propulsion="skid",
+    thruster_y_m=0.5,  # m (a scale, see above)
+    thrust_fwd_max_n=25.0,  # N, one motor
+    thrust_rev_max_n=25.0,  # N
+    rudder_moment_coeff=0.0,
+    source=(
+        "ArduPilot libraries/SITL/SIM_Sailboat.cpp (motorboat-skid frame), the rudder profile "
+        "with twin thrusters as commented in usv_companion/vessel.py"
+    ),
+)
+
 PROFILES: dict[str, VesselModel] = {
-    v.name: v for v in (CYBERSHIP2_PAPER, OTTER, ARDUPILOT_MOTORBOAT)
+    v.name: v for v in (CYBERSHIP2_PAPER, OTTER, ARDUPILOT_MOTORBOAT, ARDUPILOT_MOTORBOAT_SKID)
 }
 
 _FIELD_NAMES = tuple(f.name for f in fields(VesselModel))

@@ -309,11 +309,16 @@ def _stop(proc: subprocess.Popen[Any], grace: float = 5.0) -> None:
 
 
 @contextlib.contextmanager
-def start_ardupilot(frame: str, ekf_timeout: float = 30.0) -> Iterator[ArduPilotSitl]:
+def start_ardupilot(
+    frame: str, ekf_timeout: float = 30.0, extra_defaults: tuple[str, ...] = ()
+) -> Iterator[ArduPilotSitl]:
     """ardurover on ``frame`` (a key of FRAMES) in its own namespace, with its EKF's absolute
-    position and SIM_SPEEDUP=1; stopped on leaving the block."""
+    position and SIM_SPEEDUP=1; stopped on leaving the block. ``extra_defaults`` are more
+    ``.parm`` files of the SITL directory, loaded after the frame's (e.g. ``motorboat.parm``
+    for its wind and waves)."""
     binary, parm_dir = sitl_paths()
     model, parms = FRAMES[frame]
+    parms = (*parms, *extra_defaults)
     defaults = ",".join(str(parm_dir / p) for p in parms)
     workdir = Path(tempfile.mkdtemp(prefix=f"ardurover-{frame}-"))
     log_path = workdir / "ardurover.log"

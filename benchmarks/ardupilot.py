@@ -1,0 +1,805 @@
+"""The daemon, and ArduPilot's own AUTO, on the real autopilot: ArduPilot Rover 4.7 SITL (issue 12,
+item 5).
+
+Every case is one (mission, frame, output, environment):
+
+* mission: a shipped ``missions/*.yaml``;
+* frame: ``motorboat`` (rudder, profile ``ardupilot-motorboat``) or ``motorboat-skid`` (twin
+  thrusters, SERVO1/3_FUNCTION 73/74, profile ``ardupilot-motorboat-skid``);
+* output: the daemon's ``manual-rc`` or ``guided-rate``, or ``auto``: ArduPilot's own AUTO mode on
+  the same mission, uploaded with ``usv-companion mission upload``;
+* environment: ``calm`` (calm-boat.parm), ``wind`` (motorboat.parm after it: 3 m/s wind and
+  waves) or ``current`` (PARAM_SET SIM_TIDE_SPEED 0.5, SIM_TIDE_DIR 90 before arming).
+
+Each case runs ``ardurover`` in its own network namespace (tests/support/ardupilot.py), so cases
+in parallel (``--jobs``) never collide. The errors are measured by an OBSERVER: the benchmark's
+own link on SERIAL1 (tcp 5762, sysid 250), from ArduPilot's GLOBAL_POSITION_INT (position to
+1e-7 deg, velocity over ground), projected onto the mission's path with the project's own path
+code (``Path.project_near``, a tracking projection that follows s along the path, so a
+figure-eight's crossing or the next line of a survey never captures it) and eq. (3) of
+``usv_companion.frenet``. Nothing is read from the daemon's log but its ENGAGED line (time zero).
+
+Per case (:func:`case_stats`):
+
+* acquisition: the first time |y_e| < ``ACQUIRE_M`` with the course over ground within
+  ``ACQUIRE_COURSE_DEG`` of the path's tangent;
+* steady window: from max(``MIN_SETTLE_S`` after time zero, acquisition + ``SETTLE_S``) to the
+  last sample ``END_MARGIN_M`` before the end of an open path (the stop), or to the end of the
+  observation on a loop; corners are in it (following them is part of the job). RMS, mean and
+  max |y_e| over it, and the mean speed over ground against the mean speed asked (the leg's
+  speed at each sample's s);
+* completed: s reached the end less ``END_TOL_M`` (WP_RADIUS of rover.parm) on an open path, or
+  one full lap on a loop (the observation goes on to ``--laps`` laps);
+* diverged: |y_e| > ``DIVERGED_M`` after acquisition (the case stops there), or never acquired;
+* duration: time zero to completion (or to the end of the observation).
+
+Time zero is the daemon's ``-> ENGAGED`` line, or, for AUTO, the HEARTBEAT that shows AUTO and
+armed. Speed in AUTO: WP_SPEED is set (PARAM_SET, confirmed) to the mission's first leg speed,
+and the uploaded mission carries a DO_CHANGE_SPEED per leg; CRUISE_SPEED/CRUISE_THROTTLE are left
+as rover.parm has them (5 m/s at 30 %): they are the throttle feed-forward's calibration, not a
+target. The table gives the measured speed beside the asked one, so the match is on record.
+
+Results: ``--out FILE.md`` and ``FILE.json`` beside it. Rows of earlier runs (other cases) are
+kept from the JSON, each with the code revision it was run on, so one case can be rerun alone::
+
+    .venv/bin/python benchmarks/ardupilot.py --mission paper-case2-line --frame motorboat \\
+        --output manual-rc                     # one case, ~2.5 min
+    .venv/bin/python benchmarks/ardupilot.py --jobs 3   # the whole matrix
+
+Needs ARDUPILOT_SITL (default ../shared/ardupilot when it exists) and ``unshare -n``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+REPO = FsPath(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from usv_companion.frenet import serret_frenet_errors  # noqa: E402
+from usv_companion.mission.geodesy import LocalFrame  # noqa: E402
+from usv_companion.mission.loader import load_mission  # noqa: E402
+from usv_companion.mission.model import Mission  # noqa: E402
+from usv_companion.paths import Path  # noqa: E402
+
+MISSIONS = (
+    "paper-case2-line",
+    "paper-case1-circle",
+    "tight-corners",
+    "figure-eight",
+    "harbour-tour",
+    "lawnmower-survey",
+)
+FRAMES = ("motorboat", "motorboat-skid")
+OUTPUTS = ("manual-rc", "guided-rate", "auto")
+ENVS = ("calm", "wind", "current")
+PROFILE_FOR_FRAME = {
+    "motorboat": "ardupilot-motorboat",
+    "motorboat-skid": "ardupilot-motorboat-skid",
+}
+# the extra environments of issue 12's goals: the Case 2 line on the rudder frame
+ENV_CASES = {
+    "wind": ("paper-case2-line", "motorboat"),
+    "current": ("paper-case2-line", "motorboat"),
+}
+TIDE_SPEED_M_S = 0.5  # SIM_TIDE_SPEED
+TIDE_DIR_DEG = 90.0  # SIM_TIDE_DIR (ArduPilot SIM_Sailboat.cpp: the direction it comes from)
+
+ACQUIRE_M = 0.5  # |y_e| below this ...
+ACQUIRE_COURSE_DEG = 10.0  # ... and the course within this of the tangent: acquired
+MIN_SETTLE_S = 20.0  # the window starts at least this long after time zero (s)
+SETTLE_S = 10.0  # and this long after acquisition (s)
+END_MARGIN_M = 10.0  # the window ends this far before the end of an open path (m)
+END_TOL_M = 3.0  # completed within this of the end (m): WP_RADIUS in rover.parm
+DIVERGED_M = 20.0  # |y_e| beyond this after acquisition: diverged (m)
+TRACK_WINDOW_M = 15.0  # the tracking projection searches s_prev +- this (+ the distance moved)
+PROGRESS_EVERY_S = 60.0  # a progress line per case this often (s)
+AUTO_MODE = 10  # Rover's custom_mode AUTO (Rover/mode.h)
+OBS_RATE_HZ = 10.0  # GLOBAL_POSITION_INT on the observer's link
+ENGAGE_TIMEOUT_S = 90.0
+
+
+# --- measurement (pure) ------------------------------------------------------------------------
+
+
+class PathTracker:
+    """The arc length s of successive positions along ``path``, and the errors of eq. (3).
+
+    Each position is projected with :meth:`Path.project_near` around the previous s, so the
+    projection follows the boat along the path (it never jumps to another leg that passes
+    nearby) and, on a closed path, s keeps counting laps (s > length on the second lap).
+    """
+
+    def __init__(self, path: Path, s_start: float = 0.0, window_m: float = TRACK_WINDOW_M):
+        self.path = path
+        self.s = float(s_start)
+        self.window_m = window_m
+        self._last: tuple[float, float] | None = None
+
+    def update(self, x: float, y: float, course: float) -> tuple[float, float, float]:
+        """(s, y_e, phi_e) of the position (x north, y east, m) with course over ground
+        ``course`` (rad): y_e > 0 right of the path, phi_e the course error (eq. 3)."""
+        moved = 0.0 if self._last is None else math.hypot(x - self._last[0], y - self._last[1])
+        self._last = (x, y)
+        self.s = self.path.project_near(x, y, self.s, self.window_m + 2.0 * moved)
+        geo = self.path.eval(self.s)
+        err = serret_frenet_errors(x, y, course, 0.0, geo)
+        return self.s, float(err.y_e), float(err.phi_e)
+
+
+@dataclass
+class Track:
+    """What the observer saw, one row per GLOBAL_POSITION_INT after time zero."""
+
+    t: list[float] = field(default_factory=list)  # s from time zero
+    x: list[float] = field(default_factory=list)  # m north of the mission's origin
+    y: list[float] = field(default_factory=list)  # m east
+    s: list[float] = field(default_factory=list)  # m along the path (laps counted)
+    y_e: list[float] = field(default_factory=list)  # m, cross-track error
+    phi_e: list[float] = field(default_factory=list)  # rad, course error
+    sog: list[float] = field(default_factory=list)  # m/s, speed over ground
+    asked: list[float] = field(default_factory=list)  # m/s, the leg's speed at s
+
+    def add(self, t: float, x: float, y: float, s: float, y_e: float, phi_e: float,
+            sog: float, asked: float) -> None:  # fmt: skip
+        for name, value in zip(
+            ("t", "x", "y", "s", "y_e", "phi_e", "sog", "asked"),
+            (t, x, y, s, y_e, phi_e, sog, asked),
+            strict=True,
+        ):
+            getattr(self, name).append(float(value))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v, dtype=float) for k, v in asdict(self).items()}
+
+
+def completion_target(length: float, closed: bool) -> float:
+    """s at which the case counts as completed (m): the end less END_TOL_M, or one lap."""
+    return length if closed else length - END_TOL_M
+
+
+def case_stats(track: Track, length: float, closed: bool) -> dict[str, Any]:
+    """The per-case figures of the module docstring from an observed track.
+
+    Returns a dict with ``completed``, ``diverged``, ``t_acquired``, ``window`` (t and s bounds,
+    samples, how chosen), ``rms``, ``mean``, ``max_abs`` (steady window, m), ``max_abs_all``
+    (after acquisition), ``sog_mean``, ``asked_mean``, ``progress_m_s`` (ds/dt over the
+    window), ``duration_s``, ``s_end`` (the last s) and ``length``. Values that cannot be had
+    (no window) are None.
+    """
+    a = track.arrays()
+    t, s, y_e, phi_e = a["t"], a["s"], a["y_e"], a["phi_e"]
+    out: dict[str, Any] = {
+        "length": float(length),
+        "samples": int(t.size),
+        "s_end": float(s[-1]) if t.size else None,
+    }
+    target = completion_target(length, closed)
+    done = np.nonzero(s >= target)[0] if t.size else np.array([], dtype=int)
+    out["completed"] = bool(done.size)
+    out["duration_s"] = float(t[done[0]] if done.size else (t[-1] if t.size else 0.0))
+    ok = (np.abs(y_e) < ACQUIRE_M) & (np.abs(phi_e) < math.radians(ACQUIRE_COURSE_DEG))
+    acq = np.nonzero(ok)[0]
+    if not acq.size:
+        out.update(
+            diverged=True, t_acquired=None, window=None, rms=None, mean=None, max_abs=None,
+            max_abs_all=None, sog_mean=None, asked_mean=None, progress_m_s=None,
+        )  # fmt: skip
+        return out
+    i_acq = int(acq[0])
+    out["t_acquired"] = float(t[i_acq])
+    after = np.abs(y_e[i_acq:])
+    out["max_abs_all"] = float(after.max())
+    out["diverged"] = bool(after.max() > DIVERGED_M)
+    t0 = max(MIN_SETTLE_S, float(t[i_acq]) + SETTLE_S)
+    sel = t >= t0
+    if not closed:
+        sel &= s <= length - END_MARGIN_M
+    idx = np.nonzero(sel)[0]
+    if idx.size < 10:
+        out.update(
+            window=None, rms=None, mean=None, max_abs=None, sog_mean=None, asked_mean=None,
+            progress_m_s=None,
+        )  # fmt: skip
+        return out
+    w = y_e[idx]
+    out["window"] = {
+        "t0": float(t[idx[0]]),
+        "t1": float(t[idx[-1]]),
+        "s0": float(s[idx[0]]),
+        "s1": float(s[idx[-1]]),
+        "samples": int(idx.size),
+        "rule": (
+            f"from max({MIN_SETTLE_S:g} s, acquisition + {SETTLE_S:g} s) to "
+            + ("the end of the observation" if closed else f"{END_MARGIN_M:g} m before the end")
+        ),
+    }
+    out["rms"] = float(np.sqrt(np.mean(w**2)))
+    out["mean"] = float(np.mean(w))
+    out["max_abs"] = float(np.max(np.abs(w)))
+    out["sog_mean"] = float(np.mean(a["sog"][idx]))
+    out["asked_mean"] = float(np.mean(a["asked"][idx]))
+    dt = float(t[idx[-1]] - t[idx[0]])
+    out["progress_m_s"] = float((s[idx[-1]] - s[idx[0]]) / dt) if dt > 0 else None
+    return out
+
+
+# --- cases ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Case:
+    mission: str  # stem of missions/NAME.yaml
+    frame: str
+    output: str  # manual-rc, guided-rate or auto
+    env: str = "calm"
+
+    @property
+    def id(self) -> str:
+        return f"{self.mission}/{self.frame}/{self.output}/{self.env}"
+
+    @property
+    def profile(self) -> str | None:
+        return None if self.output == "auto" else PROFILE_FOR_FRAME[self.frame]
+
+    @property
+    def mission_file(self) -> FsPath:
+        return REPO / "missions" / f"{self.mission}.yaml"
+
+
+def all_cases() -> list[Case]:
+    """The matrix: every mission x frame x output in calm water, plus the extra environments
+    (wind, current) on the Case 2 line, rudder frame, every output."""
+    cases = [Case(m, f, o) for m in MISSIONS for f in FRAMES for o in OUTPUTS]
+    for env, (m, f) in ENV_CASES.items():
+        cases += [Case(m, f, o, env) for o in OUTPUTS]
+    return cases
+
+
+def select_cases(
+    cases: Sequence[Case],
+    missions: Sequence[str] | None = None,
+    frames: Sequence[str] | None = None,
+    outputs: Sequence[str] | None = None,
+    envs: Sequence[str] | None = None,
+) -> list[Case]:
+    """The cases whose fields are in each given filter (None: any)."""
+    return [
+        c
+        for c in cases
+        if (not missions or c.mission in missions)
+        and (not frames or c.frame in frames)
+        and (not outputs or c.output in outputs)
+        and (not envs or c.env in envs)
+    ]
+
+
+def nominal_duration_s(mission: Mission, laps: float) -> float:
+    """Time to run the mission at its legs' speeds (s); a loop ``laps`` times."""
+    one = sum(leg.length / leg.speed for leg in mission.legs)
+    return one * (laps if mission.path.closed else 1.0)
+
+
+def default_timeout_s(mission: Mission, laps: float) -> float:
+    """Per-case observation timeout: 1.5 x the nominal duration + 60 s."""
+    return 1.5 * nominal_duration_s(mission, laps) + 60.0
+
+
+# --- running a case (I/O) ---------------------------------------------------------------------
+
+
+class Stopped(Exception):
+    """The run was interrupted (Ctrl-C, SIGTERM)."""
+
+
+STOP = threading.Event()
+_print_lock = threading.Lock()
+
+
+def progress(case: Case, text: str) -> None:
+    with _print_lock:
+        stamp = datetime.now(UTC).strftime("%H:%M:%S")
+        print(f"[{stamp}] {case.id}: {text}", file=sys.stderr, flush=True)
+
+
+def git_revision() -> str:
+    """HEAD's short hash, with ``+dirty`` when tracked files differ from it."""
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short=10", "HEAD"], cwd=REPO, capture_output=True,
+            text=True, timeout=10, check=True,
+        ).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+            capture_output=True, text=True, timeout=10,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + ("+dirty" if dirty else "")
+
+
+def _command(link: Any, cmd: int, *params: float) -> None:
+    p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+    link.mav.command_long_send(link.target_system, link.target_component, cmd, 0, *p)
+
+
+def _engage_auto(link: Any, timeout: float = 20.0) -> None:
+    """Mode AUTO and armed, asked from the observer's link (DO_SET_MODE, COMPONENT_ARM_DISARM)
+    and confirmed by the vehicle's HEARTBEAT."""
+    from pymavlink import mavutil
+
+    from tests.support.ardupilot import wait_message
+
+    ml = mavutil.mavlink
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        _command(link, ml.MAV_CMD_DO_SET_MODE, ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, AUTO_MODE)
+        _command(link, ml.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        hb = wait_message(
+            link, "HEARTBEAT", 1.0,
+            lambda m: m.get_srcComponent() == 1 and m.type != ml.MAV_TYPE_GCS,
+        )  # fmt: skip
+        if (
+            hb is not None
+            and hb.custom_mode == AUTO_MODE
+            and hb.base_mode & ml.MAV_MODE_FLAG_SAFETY_ARMED
+        ):
+            return
+    raise RuntimeError(f"the vehicle did not report AUTO and armed within {timeout:g} s")
+
+
+def _upload(sitl: Any, mission_file: FsPath) -> str:
+    """``usv-companion mission upload`` in the SITL's namespace; its output."""
+    from tests.support.ardupilot import PORT_SERIAL0
+
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = sitl.popen(
+        [sys.executable, "-m", "usv_companion.cli", "mission", "upload", str(mission_file),
+         "--connect", f"tcp:127.0.0.1:{PORT_SERIAL0}"],
+        cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    out, err = proc.communicate(timeout=120)
+    if proc.returncode != 0:
+        raise RuntimeError(f"mission upload failed ({proc.returncode}): {err.strip()[-500:]}")
+    return (out + err).strip()
+
+
+def observe(
+    link: Any,
+    mission: Mission,
+    t_zero: float,
+    stop_at_s: float,
+    limit_s: float,
+    case: Case,
+    alive: Callable[[], bool],
+) -> tuple[Track, str]:
+    """GLOBAL_POSITION_INT on the observer's link, tracked along the mission's path, until s
+    reaches ``stop_at_s``, the boat diverges, ``alive()`` fails or ``limit_s`` after time zero.
+
+    Times are the vehicle's time_boot_ms, anchored at the first sample's arrival (wall).
+    Returns the track and why it ended.
+    """
+    from tests.support.ardupilot import wait_message
+
+    frame = LocalFrame(*(mission.origin or (0.0, 0.0)))
+    path = mission.path
+    tracker = PathTracker(path, s_start=mission.s0 if mission.s0 is not None else 0.0)
+    speeds = mission.speeds
+    track = Track()
+    boot0: float | None = None
+    t_base = 0.0
+    acquired = False
+    next_progress = PROGRESS_EVERY_S
+    while True:
+        if STOP.is_set():
+            raise Stopped
+        if not alive():
+            return track, "the daemon exited"
+        msg = wait_message(link, "GLOBAL_POSITION_INT", 1.0)
+        if msg is None:
+            if track.t and time.monotonic() - t_zero > limit_s:
+                return track, "time limit"
+            continue
+        if boot0 is None:
+            boot0 = msg.time_boot_ms * 1e-3
+            t_base = time.monotonic() - t_zero
+        t = t_base + (msg.time_boot_ms * 1e-3 - boot0)
+        x, y = frame.to_local(msg.lat * 1e-7, msg.lon * 1e-7)
+        vn, ve = msg.vx * 1e-2, msg.vy * 1e-2
+        s, y_e, phi_e = tracker.update(float(x), float(y), math.atan2(ve, vn))
+        s_in = s % path.length if path.closed else s
+        track.add(t, x, y, s, y_e, phi_e, math.hypot(vn, ve), speeds.at(s_in))
+        if abs(y_e) < ACQUIRE_M and abs(phi_e) < math.radians(ACQUIRE_COURSE_DEG):
+            acquired = True
+        if acquired and abs(y_e) > DIVERGED_M:
+            return track, f"diverged: |y_e| {abs(y_e):.1f} m at t {t:.0f} s"
+        if s >= stop_at_s:
+            return track, "reached the end"
+        if t > limit_s:
+            return track, "time limit"
+        if t >= next_progress:
+            next_progress += PROGRESS_EVERY_S
+            progress(case, f"t {t:4.0f} s, s {s:6.1f} / {stop_at_s:.0f} m, y_e {y_e:+.2f} m")
+
+
+@dataclass(frozen=True)
+class Settings:
+    laps: float = 1.5  # laps observed on a loop mission
+    timeout_s: float | None = None  # per-case observation timeout; None: default_timeout_s
+    max_s: float | None = None  # cap on the observation (s after time zero); None: none
+    logs: FsPath | None = None  # keep the daemon's CSV run logs here
+
+
+def run_case(case: Case, settings: Settings) -> dict[str, Any]:
+    """One case, start to finish: a dict for the JSON (figures of :func:`case_stats`, the case,
+    how it ended). Every process it starts is stopped before it returns."""
+    import pytest
+    from pymavlink import mavutil
+
+    from tests.support.ardupilot import PORT_SERIAL0, request_interval, set_param, start_ardupilot
+
+    mission = load_mission(case.mission_file)
+    row: dict[str, Any] = {
+        "id": case.id, **asdict(case), "profile": case.profile, "revision": REVISION,
+        "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "speed_asked": mission.u_d,
+        "load_avg_start": round(os.getloadavg()[0], 2),  # the machine is shared: for context
+    }  # fmt: skip
+    limit = settings.timeout_s or default_timeout_s(mission, settings.laps)
+    capped = settings.max_s is not None and settings.max_s < limit
+    if capped:
+        limit = float(settings.max_s)  # type: ignore[arg-type]
+    row["limit_s"] = limit
+    row["capped"] = capped
+    stop_at = mission.path.length * settings.laps if mission.path.closed else (
+        mission.path.length - END_TOL_M
+    )  # fmt: skip
+    extra = ("motorboat.parm",) if case.env == "wind" else ()
+    progress(case, f"starting ({'capped at ' if capped else 'timeout '}{limit:.0f} s)")
+    t_start = time.monotonic()
+    daemon = None
+    try:
+        with start_ardupilot(case.frame, extra_defaults=extra) as sitl:
+            if STOP.is_set():
+                raise Stopped
+            obs = sitl.link
+            request_interval(obs, mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, OBS_RATE_HZ)
+            if case.env == "current":
+                set_param(obs, "SIM_TIDE_SPEED", TIDE_SPEED_M_S)
+                set_param(obs, "SIM_TIDE_DIR", TIDE_DIR_DEG)
+            if case.output == "auto":
+                row["upload"] = _upload(sitl, case.mission_file).splitlines()[-1:]
+                row["wp_speed"] = set_param(obs, "WP_SPEED", mission.u_d)
+                _engage_auto(obs)
+                t_zero = time.monotonic()
+
+                def alive() -> bool:
+                    return sitl.proc.poll() is None
+            else:
+                args = [
+                    "--connect", f"tcp:127.0.0.1:{PORT_SERIAL0}", "--mission",
+                    str(case.mission_file), "--vessel", str(case.profile), "--output",
+                    case.output, "--auto-engage", "--no-tlog",
+                ]  # fmt: skip
+                if settings.logs is not None:
+                    settings.logs.mkdir(parents=True, exist_ok=True)
+                    name = case.id.replace("/", "_")
+                    args += ["--log", str(settings.logs.resolve() / f"{name}.csv")]
+                daemon = sitl.run_daemon(*args)
+                deadline = time.monotonic() + ENGAGE_TIMEOUT_S
+                while True:  # wait for ENGAGED, interruptibly
+                    if STOP.is_set():
+                        raise Stopped
+                    try:
+                        t_zero, _ = daemon.wait_for_line("-> ENGAGED", timeout=1.0)
+                        break
+                    except AssertionError:
+                        if daemon.proc.poll() is not None or time.monotonic() > deadline:
+                            raise RuntimeError(
+                                "the daemon did not engage: "
+                                + " | ".join(daemon.log().splitlines()[-6:])
+                            ) from None
+                d = daemon
+
+                def alive() -> bool:
+                    return d.proc.poll() is None and sitl.proc.poll() is None
+
+            row["engage_s"] = t_zero - t_start
+            progress(case, f"engaged {t_zero - t_start:.1f} s after start")
+            track, why = observe(obs, mission, t_zero, stop_at, limit, case, alive)
+            row["ended"] = why
+            if daemon is not None:
+                row["daemon_alive_at_end"] = daemon.proc.poll() is None
+                if daemon.proc.poll() is None:
+                    row["daemon_exit"] = daemon.terminate(timeout=10)
+                else:
+                    row["daemon_exit"] = daemon.proc.returncode
+                    row["daemon_log_tail"] = daemon.log().splitlines()[-8:]
+        row["status"] = "ok"
+        row.update(case_stats(track, mission.path.length, mission.path.closed))
+        row["track"] = _thin(track)
+    except Stopped:
+        row["status"] = "interrupted"
+    except pytest.skip.Exception as exc:  # sitl_paths: no ARDUPILOT_SITL, no unshare -n
+        row["status"] = "error"
+        row["error"] = f"ArduPilot SITL unavailable: {exc}"
+    except Exception as exc:  # a case's failure is its row, not the end of the run
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc().splitlines()[-6:]
+    row["wall_s"] = time.monotonic() - t_start
+    row["load_avg_end"] = round(os.getloadavg()[0], 2)
+    progress(case, summary_line(row))
+    return row
+
+
+def _thin(track: Track, every: int = 5) -> dict[str, list[float]]:
+    """The track at 1/every of its rate (2 Hz), rounded, for plots from the JSON."""
+    a = track.arrays()
+    return {k: [round(float(v), 3) for v in a[k][::every]] for k in ("t", "x", "y", "s", "y_e")}
+
+
+def summary_line(row: dict[str, Any]) -> str:
+    if row.get("status") != "ok":
+        return f"{row.get('status')}: {row.get('error', '')}"
+    parts = [
+        "completed" if row["completed"] else "NOT completed",
+        "DIVERGED" if row["diverged"] else "",
+        f"RMS {row['rms']:.3f} m, mean {row['mean']:+.3f} m, max {row['max_abs']:.2f} m"
+        if row.get("rms") is not None
+        else "no steady window",
+        f"speed {row['sog_mean']:.2f} ({row['asked_mean']:.2f})"
+        if row.get("sog_mean") is not None
+        else "",
+        f"{row['duration_s']:.0f} s ({row.get('ended')})",
+    ]
+    return "; ".join(p for p in parts if p)
+
+
+# --- results ----------------------------------------------------------------------------------
+
+
+def _order(row: dict[str, Any]) -> tuple[int, int, int, int]:
+    def index(seq: Sequence[str], v: str) -> int:
+        return seq.index(v) if v in seq else len(seq)
+
+    return (
+        index(MISSIONS, row["mission"]),
+        index(ENVS, row["env"]),
+        index(FRAMES, row["frame"]),
+        index(OUTPUTS, row["output"]),
+    )
+
+
+def _f(v: Any, fmt: str) -> str:
+    return "" if v is None else format(v, fmt)
+
+
+def markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The results table (and how it was measured) as markdown."""
+    revs = sorted({r.get("revision", "?") for r in rows})
+    lines = [
+        "# The daemon and ArduPilot AUTO on ArduPilot Rover 4.7 SITL",
+        "",
+        "Written by `benchmarks/ardupilot.py` (its docstring has the method); the numbers come "
+        "from ArduPilot's own GLOBAL_POSITION_INT on a second port (SERIAL1, tcp 5762), "
+        "projected onto the mission's path with `Path.project_near` and eq. (3), not from the "
+        "daemon. ardurover: V4.7.0-dev at ArduPilot commit 2598e9d (../shared/ardupilot).",
+        "",
+        f"Code revision(s): {', '.join(f'`{r}`' for r in revs)} (per row in the JSON beside "
+        "this file).",
+        "",
+        "- **Frames and profiles**: `motorboat` (rudder; SERVO1/3_FUNCTION 26/70) with "
+        "`ardupilot-motorboat`; `motorboat-skid` (rover-skid.parm; 73/74) with "
+        "`ardupilot-motorboat-skid`. `auto` is ArduPilot's AUTO on the same mission, uploaded "
+        "with `usv-companion mission upload`.",
+        f"- **Environments**: calm (calm-boat.parm); wind (motorboat.parm after it: 3 m/s wind "
+        f"and waves); current (PARAM_SET SIM_TIDE_SPEED {TIDE_SPEED_M_S:g}, SIM_TIDE_DIR "
+        f"{TIDE_DIR_DEG:g} before arming).",
+        "- **Time zero**: the daemon's `-> ENGAGED`, or the HEARTBEAT showing AUTO and armed.",
+        f"- **Steady window**: from max({MIN_SETTLE_S:g} s, acquisition + {SETTLE_S:g} s) to "
+        f"{END_MARGIN_M:g} m before the end of an open path, or to the end of the observation "
+        f"on a loop ({ACQUIRE_M:g} m and {ACQUIRE_COURSE_DEG:g} deg of course: acquired). "
+        "Corners are inside it.",
+        f"- **Completed**: s within {END_TOL_M:g} m of the end, or one full lap of a loop; "
+        "loops are observed for `--laps` laps. **Diverged**: |y_e| > "
+        f"{DIVERGED_M:g} m after acquisition, or never acquired.",
+        "- **Speed**: mean speed over ground in the window (mean asked in brackets: the "
+        "leg's speed). AUTO's speed was matched by setting WP_SPEED to the mission's first "
+        "leg speed (PARAM_SET, confirmed); the uploaded mission also has a DO_CHANGE_SPEED per "
+        "leg. CRUISE_SPEED/CRUISE_THROTTLE stay at rover.parm's 5 m/s at 30 % (the throttle "
+        "feed-forward's calibration, not a target).",
+        "- **Duration**: time zero to completion, or to the end of the observation (a capped "
+        "case says so in 'ended').",
+        "",
+        "| mission | env | frame | output | completed | diverged | steady RMS y_e (m) | "
+        "mean y_e (m) | max abs y_e (m) | speed (asked) m/s | duration (s) | window | ended |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=_order):
+        head = f"| {r['mission']} | {r['env']} | {r['frame']} | {r['output']} |"
+        if r.get("status") != "ok":
+            lines.append(f"{head} {r.get('status')}: {r.get('error', '')} | | | | | | | | |")
+            continue
+        w = r.get("window")
+        window = (
+            f"{w['t0']:.0f}-{w['t1']:.0f} s, s {w['s0']:.0f}-{w['s1']:.0f} m" if w else "none"
+        )
+        completed = "yes" if r["completed"] else f"no (s {r['s_end']:.0f}/{r['length']:.0f})"
+        speed = (
+            f"{r['sog_mean']:.2f} ({r['asked_mean']:.2f})" if r.get("sog_mean") is not None else ""
+        )
+        ended = r.get("ended", "")
+        if r.get("capped") and ended == "time limit":
+            ended = f"capped at {r['limit_s']:.0f} s"
+        lines.append(
+            f"{head} {completed} | {'**yes**' if r['diverged'] else 'no'} | "
+            f"{_f(r.get('rms'), '.3f')} | {_f(r.get('mean'), '+.3f')} | "
+            f"{_f(r.get('max_abs'), '.2f')} | {speed} | {r['duration_s']:.0f} | {window} | "
+            f"{ended} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def merge_rows(old: Sequence[dict[str, Any]], new: Sequence[dict[str, Any]]) -> list[dict]:
+    """Earlier rows, each replaced by a new row of the same case id; new ids appended."""
+    by_id = {r["id"]: r for r in old}
+    for r in new:
+        by_id[r["id"]] = r
+    return list(by_id.values())
+
+
+def write_results(out: FsPath, rows: Sequence[dict[str, Any]], merge: bool = True) -> list[dict]:
+    """``out`` (markdown) and ``out.json``, merged with the rows already in the JSON."""
+    js = out.with_suffix(".json")
+    old: list[dict[str, Any]] = []
+    if merge and js.is_file():
+        with contextlib.suppress(ValueError, KeyError):
+            old = json.loads(js.read_text(encoding="utf-8"))["cases"]
+    keep = [r for r in rows if r.get("status") != "interrupted"]
+    merged = sorted(merge_rows(old, keep), key=_order)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    js.write_text(
+        json.dumps({"benchmark": "benchmarks/ardupilot.py", "cases": merged}, indent=1) + "\n",
+        encoding="utf-8",
+    )
+    out.write_text(markdown(merged), encoding="utf-8")
+    return merged
+
+
+# --- CLI ----------------------------------------------------------------------------------------
+
+
+REVISION = "unknown"
+
+
+def _csv(kind: Sequence[str]) -> Callable[[str], list[str]]:
+    def parse(text: str) -> list[str]:
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        for t in items:
+            if t not in kind:
+                raise argparse.ArgumentTypeError(f"{t!r}: choose from {', '.join(kind)}")
+        return items
+
+    return parse
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description="The daemon (manual-rc, guided-rate) and ArduPilot AUTO on ArduPilot Rover "
+        "SITL, every shipped mission on both boat frames; errors from an observer on SERIAL1.",
+    )
+    p.add_argument("--mission", type=_csv(MISSIONS), help="missions (comma list; default all)")
+    p.add_argument("--frame", type=_csv(FRAMES), help="frames (comma list; default both)")
+    p.add_argument("--output", type=_csv(OUTPUTS), help="outputs (comma list; default all)")
+    p.add_argument("--env", type=_csv(ENVS), help="environments (comma list; default all)")
+    p.add_argument("--jobs", type=int, default=3, help="cases in parallel (default 3)")
+    p.add_argument(
+        "--out", type=FsPath, default=REPO / "benchmarks" / "results" / "ardupilot.md",
+        help="markdown results (and .json beside it); rows of other cases already in the "
+        "JSON are kept (default benchmarks/results/ardupilot.md)",
+    )  # fmt: skip
+    p.add_argument("--no-merge", action="store_true", help="drop the rows already in the JSON")
+    p.add_argument(
+        "--timeout", type=float, metavar="S",
+        help="per-case observation timeout (default 1.5 x the nominal duration + 60 s)",
+    )  # fmt: skip
+    p.add_argument(
+        "--max-seconds", type=float, metavar="S",
+        help="cap each case's observation at S s after time zero (a capped case is marked)",
+    )  # fmt: skip
+    p.add_argument(
+        "--laps", type=float, default=1.5, help="laps observed on a loop mission (1.5)"
+    )
+    p.add_argument("--logs", type=FsPath, metavar="DIR", help="keep the daemon's CSV run logs")
+    p.add_argument("--list", action="store_true", help="list the selected cases and exit")
+    args = p.parse_args(argv)
+    if args.jobs < 1:
+        p.error("--jobs must be at least 1")
+    return args
+
+
+def _default_sitl() -> None:
+    if "ARDUPILOT_SITL" not in os.environ:
+        shared = REPO.parent / "shared" / "ardupilot"
+        if (shared / "ardurover").is_file():
+            os.environ["ARDUPILOT_SITL"] = str(shared)
+
+
+@contextlib.contextmanager
+def _interruptible() -> Iterator[None]:
+    """SIGTERM as Ctrl-C: set STOP, so every case stops its processes and returns."""
+    def on_term(signum: int, frame: Any) -> None:
+        STOP.set()
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    global REVISION
+    args = parse_args(argv)
+    cases = select_cases(all_cases(), args.mission, args.frame, args.output, args.env)
+    if not cases:
+        print("no case matches the filters", file=sys.stderr)
+        return 2
+    if args.list:
+        for c in cases:
+            print(c.id)
+        return 0
+    _default_sitl()
+    REVISION = git_revision()
+    settings = Settings(
+        laps=args.laps, timeout_s=args.timeout, max_s=args.max_seconds, logs=args.logs
+    )
+    print(
+        f"{len(cases)} case(s), {args.jobs} at a time, revision {REVISION}",
+        file=sys.stderr, flush=True,
+    )  # fmt: skip
+    rows: list[dict[str, Any]] = []
+    with _interruptible(), ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(run_case, c, settings) for c in cases]
+        try:
+            for fut in as_completed(futures):
+                rows.append(fut.result())
+        except KeyboardInterrupt:
+            STOP.set()
+            print("interrupted: stopping every case", file=sys.stderr, flush=True)
+            for fut in futures:
+                fut.cancel()
+            for fut in futures:
+                if not fut.cancelled():
+                    with contextlib.suppress(Exception):
+                        rows.append(fut.result())
+    merged = write_results(args.out, rows, merge=not args.no_merge)
+    ran = {r["id"] for r in rows}
+    print(markdown([r for r in merged if r["id"] in ran]).split("\n\n")[-1])
+    print(f"written: {args.out} and {args.out.with_suffix('.json')}", file=sys.stderr)
+    return 130 if STOP.is_set() else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

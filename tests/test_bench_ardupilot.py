@@ -1,0 +1,141 @@
+"""benchmarks/ardupilot.py without ArduPilot: the observer's tracking projection and the per-case
+figures on synthetic tracks whose answers are known, the case matrix, and the results files."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path as FsPath
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from usv_companion.mission.loader import load_mission
+from usv_companion.vessel import get_profile
+
+ROOT = FsPath(__file__).resolve().parent.parent
+
+
+def load_bench() -> ModuleType:
+    spec = importlib.util.spec_from_file_location(
+        "bench_ardupilot", ROOT / "benchmarks" / "ardupilot.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_ardupilot"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+bench = load_bench()
+
+
+def synthetic_track(mission, offset, speed=5.0, rate_hz=10.0, t_end=None, wobble=0.0):
+    """A boat on the mission's path, ``offset(t)`` m to its right, at ``speed``, observed at
+    ``rate_hz``: the track the observer would build from it."""
+    path = mission.path
+    t_end = t_end if t_end is not None else path.length / speed
+    tracker = bench.PathTracker(path, s_start=0.0)
+    track = bench.Track()
+    for t in np.arange(0.0, t_end, 1.0 / rate_hz):
+        s_true = speed * t
+        g = path.eval(s_true)
+        d = offset(t) + wobble * math.sin(2.0 * math.pi * t / 7.0)
+        x = g.x - d * math.sin(g.phi)  # right of the tangent (x north, y east)
+        y = g.y + d * math.cos(g.phi)
+        s, y_e, phi_e = tracker.update(x, y, g.phi)
+        track.add(t, x, y, s, y_e, phi_e, speed, mission.speeds.at(s % path.length))
+    return track
+
+
+def test_a_steady_offset_on_the_line_is_measured_with_its_sign():
+    mission = load_mission(ROOT / "missions" / "paper-case2-line.yaml")
+    track = synthetic_track(mission, lambda t: 0.3, wobble=0.1)
+    st = bench.case_stats(track, mission.path.length, mission.path.closed)
+    assert st["completed"] and not st["diverged"]
+    # a 0.3 m offset plus a 0.1 m sine: mean 0.3, RMS sqrt(0.09 + 0.005)
+    assert st["mean"] == pytest.approx(0.3, abs=0.01)
+    assert st["rms"] == pytest.approx(math.sqrt(0.09 + 0.005), abs=0.01)
+    assert st["max_abs"] == pytest.approx(0.4, abs=0.01)
+    w = st["window"]
+    assert w["t0"] == pytest.approx(bench.MIN_SETTLE_S, abs=0.11)  # acquired at once
+    assert w["s1"] <= mission.path.length - bench.END_MARGIN_M
+    assert st["sog_mean"] == pytest.approx(5.0) and st["asked_mean"] == pytest.approx(5.0)
+    assert st["progress_m_s"] == pytest.approx(5.0, rel=1e-3)
+
+
+def test_the_window_starts_after_acquisition_and_the_transient_is_left_out():
+    mission = load_mission(ROOT / "missions" / "paper-case2-line.yaml")
+    # 8 m off, closing to -0.05 m over 40 s: acquired when |y_e| < 0.5 m, near t = 37.7 s
+    track = synthetic_track(mission, lambda t: max(8.0 - 0.2 * t, -0.05))
+    st = bench.case_stats(track, mission.path.length, mission.path.closed)
+    assert st["t_acquired"] == pytest.approx(37.6, abs=0.2)
+    assert st["window"]["t0"] == pytest.approx(st["t_acquired"] + bench.SETTLE_S, abs=0.11)
+    assert st["mean"] == pytest.approx(-0.05, abs=1e-3)
+    assert st["max_abs_all"] < 0.5
+
+
+def test_a_boat_that_runs_away_is_diverged_and_not_completed():
+    mission = load_mission(ROOT / "missions" / "paper-case2-line.yaml")
+    track = synthetic_track(mission, lambda t: 0.0 if t < 30 else 1.0 * (t - 30), t_end=60.0)
+    st = bench.case_stats(track, mission.path.length, mission.path.closed)
+    assert st["diverged"] and not st["completed"]
+    assert st["max_abs_all"] > bench.DIVERGED_M
+
+
+def test_the_tracker_follows_a_figure_eight_through_its_crossing_and_counts_laps():
+    """At the crossing a nearest-point projection may jump to the other branch; the tracking
+    one keeps s increasing, and a second lap goes on past the length."""
+    mission = load_mission(ROOT / "missions" / "figure-eight.yaml")
+    L = mission.path.length
+    track = synthetic_track(mission, lambda t: 0.2, speed=1.5, rate_hz=5.0, t_end=1.3 * L / 1.5)
+    s = np.asarray(track.s)
+    assert np.all(np.diff(s) > 0), "s went backwards"
+    assert s[-1] == pytest.approx(1.3 * L, rel=0.01)
+    assert np.allclose(track.y_e, 0.2, atol=0.01)
+    st = bench.case_stats(track, L, closed=True)
+    assert st["completed"] and st["mean"] == pytest.approx(0.2, abs=0.01)
+
+
+def test_the_matrix_and_its_filters():
+    cases = bench.all_cases()
+    assert len(cases) == 6 * 2 * 3 + 2 * 3
+    assert len({c.id for c in cases}) == len(cases)
+    assert {c.mission for c in cases} == {p.stem for p in (ROOT / "missions").glob("*.yaml")}
+    extra = [c for c in cases if c.env != "calm"]
+    assert {(c.mission, c.frame) for c in extra} == {("paper-case2-line", "motorboat")}
+    one = bench.select_cases(cases, ["tight-corners"], ["motorboat-skid"], ["guided-rate"], None)
+    assert [c.id for c in one] == ["tight-corners/motorboat-skid/guided-rate/calm"]
+    # the profile fits the frame's SERVOn_FUNCTION (the daemon refuses a mismatch)
+    assert get_profile(bench.PROFILE_FOR_FRAME["motorboat"]).propulsion == "rudder"
+    assert get_profile(bench.PROFILE_FOR_FRAME["motorboat-skid"]).propulsion == "skid"
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--frame", "catamaran"])
+
+
+def _row(case, rms, revision):
+    return {
+        "id": case.id, "mission": case.mission, "frame": case.frame, "output": case.output,
+        "env": case.env, "status": "ok", "revision": revision, "completed": True,
+        "diverged": False, "rms": rms, "mean": 0.01, "max_abs": 0.2, "sog_mean": 4.9,
+        "asked_mean": 5.0, "duration_s": 110.0, "s_end": 563.0, "length": 565.7,
+        "window": {"t0": 20.0, "t1": 100.0, "s0": 80.0, "s1": 555.0}, "ended": "reached the end",
+    }  # fmt: skip
+
+
+def test_results_keep_the_other_cases_and_replace_a_rerun_one(tmp_path):
+    a, b = bench.Case("paper-case2-line", "motorboat", "manual-rc"), bench.Case(
+        "paper-case2-line", "motorboat", "auto"
+    )
+    out = tmp_path / "ardupilot.md"
+    bench.write_results(out, [_row(a, 0.5, "rev1"), _row(b, 0.13, "rev1")])
+    merged = bench.write_results(out, [_row(a, 0.04, "rev2")])
+    assert {r["id"]: r["rms"] for r in merged} == {a.id: 0.04, b.id: 0.13}
+    cases = json.loads(out.with_suffix(".json").read_text())["cases"]
+    assert [r["output"] for r in cases] == ["manual-rc", "auto"]  # the table's order
+    text = out.read_text()
+    assert "`rev1`, `rev2`" in text
+    assert "| paper-case2-line | calm | motorboat | manual-rc | yes | no | 0.040 |" in text
