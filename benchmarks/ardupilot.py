@@ -30,7 +30,8 @@ Per case (:func:`case_stats`):
   speed at each sample's s);
 * completed: s reached the end less ``END_TOL_M`` (WP_RADIUS of rover.parm) on an open path, or
   one full lap on a loop (the observation goes on to ``--laps`` laps);
-* diverged: |y_e| > ``DIVERGED_M`` after acquisition (the case stops there), or never acquired;
+* diverged: |y_e| > ``DIVERGED_M`` after acquisition (the case stops there), or never acquired
+  and still beyond it at the end;
 * duration: time zero to completion (or to the end of the observation).
 
 Time zero is the daemon's ``-> ENGAGED`` line, or, for AUTO, the HEARTBEAT that shows AUTO and
@@ -105,7 +106,7 @@ ENV_CASES = {
 TIDE_SPEED_M_S = 0.5  # SIM_TIDE_SPEED
 TIDE_DIR_DEG = 90.0  # SIM_TIDE_DIR (ArduPilot SIM_Sailboat.cpp: the direction it comes from)
 
-ACQUIRE_M = 0.5  # |y_e| below this ...
+ACQUIRE_M = 1.0  # |y_e| below this ...
 ACQUIRE_COURSE_DEG = 10.0  # ... and the course within this of the tangent: acquired
 MIN_SETTLE_S = 20.0  # the window starts at least this long after time zero (s)
 SETTLE_S = 10.0  # and this long after acquisition (s)
@@ -114,6 +115,8 @@ END_TOL_M = 3.0  # completed within this of the end (m): WP_RADIUS in rover.parm
 DIVERGED_M = 20.0  # |y_e| beyond this after acquisition: diverged (m)
 TRACK_WINDOW_M = 15.0  # the tracking projection searches s_prev +- this (+ the distance moved)
 PROGRESS_EVERY_S = 60.0  # a progress line per case this often (s)
+STOPPED_M_S = 0.2  # slower than this over ground ...
+STOPPED_FOR_S = 10.0  # ... for this long, after MIN_SETTLE_S: the boat has stopped (its end)
 AUTO_MODE = 10  # Rover's custom_mode AUTO (Rover/mode.h)
 OBS_RATE_HZ = 10.0  # GLOBAL_POSITION_INT on the observer's link
 ENGAGE_TIMEOUT_S = 90.0
@@ -202,8 +205,9 @@ def case_stats(track: Track, length: float, closed: bool) -> dict[str, Any]:
     acq = np.nonzero(ok)[0]
     if not acq.size:
         out.update(
-            diverged=True, t_acquired=None, window=None, rms=None, mean=None, max_abs=None,
-            max_abs_all=None, sog_mean=None, asked_mean=None, progress_m_s=None,
+            diverged=bool(t.size == 0 or abs(y_e[-1]) > DIVERGED_M), t_acquired=None,
+            window=None, rms=None, mean=None, max_abs=None, max_abs_all=None, sog_mean=None,
+            asked_mean=None, progress_m_s=None,
         )  # fmt: skip
         return out
     i_acq = int(acq[0])
@@ -409,6 +413,7 @@ def observe(
     boot0: float | None = None
     t_base = 0.0
     acquired = False
+    moving_at = 0.0  # the last time the boat was faster than STOPPED_M_S
     next_progress = PROGRESS_EVERY_S
     while True:
         if STOP.is_set():
@@ -435,6 +440,10 @@ def observe(
             return track, f"diverged: |y_e| {abs(y_e):.1f} m at t {t:.0f} s"
         if s >= stop_at_s:
             return track, "reached the end"
+        if math.hypot(vn, ve) >= STOPPED_M_S or t < MIN_SETTLE_S:
+            moving_at = t
+        elif t - moving_at > STOPPED_FOR_S:
+            return track, f"stopped at s {s:.0f} m"
         if t > limit_s:
             return track, "time limit"
         if t >= next_progress:
@@ -537,7 +546,7 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
                     row["daemon_log_tail"] = daemon.log().splitlines()[-8:]
         row["status"] = "ok"
         row.update(case_stats(track, mission.path.length, mission.path.closed))
-        row["track"] = _thin(track)
+        row["_track"] = track  # for --tracks and --plot; not in the JSON
     except Stopped:
         row["status"] = "interrupted"
     except pytest.skip.Exception as exc:  # sitl_paths: no ARDUPILOT_SITL, no unshare -n
@@ -551,12 +560,6 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
     row["load_avg_end"] = round(os.getloadavg()[0], 2)
     progress(case, summary_line(row))
     return row
-
-
-def _thin(track: Track, every: int = 5) -> dict[str, list[float]]:
-    """The track at 1/every of its rate (2 Hz), rounded, for plots from the JSON."""
-    a = track.arrays()
-    return {k: [round(float(v), 3) for v in a[k][::every]] for k in ("t", "x", "y", "s", "y_e")}
 
 
 def summary_line(row: dict[str, Any]) -> str:
@@ -623,7 +626,7 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         "Corners are inside it.",
         f"- **Completed**: s within {END_TOL_M:g} m of the end, or one full lap of a loop; "
         "loops are observed for `--laps` laps. **Diverged**: |y_e| > "
-        f"{DIVERGED_M:g} m after acquisition, or never acquired.",
+        f"{DIVERGED_M:g} m after acquisition, or never acquired and beyond it at the end.",
         "- **Speed**: mean speed over ground in the window (mean asked in brackets: the "
         "leg's speed). AUTO's speed was matched by setting WP_SPEED to the mission's first "
         "leg speed (PARAM_SET, confirmed); the uploaded mission also has a DO_CHANGE_SPEED per "
@@ -676,7 +679,11 @@ def write_results(out: FsPath, rows: Sequence[dict[str, Any]], merge: bool = Tru
     if merge and js.is_file():
         with contextlib.suppress(ValueError, KeyError):
             old = json.loads(js.read_text(encoding="utf-8"))["cases"]
-    keep = [r for r in rows if r.get("status") != "interrupted"]
+    keep = [
+        {k: v for k, v in r.items() if not k.startswith("_")}
+        for r in rows
+        if r.get("status") != "interrupted"
+    ]
     merged = sorted(merge_rows(old, keep), key=_order)
     out.parent.mkdir(parents=True, exist_ok=True)
     js.write_text(
@@ -685,6 +692,49 @@ def write_results(out: FsPath, rows: Sequence[dict[str, Any]], merge: bool = Tru
     )
     out.write_text(markdown(merged), encoding="utf-8")
     return merged
+
+
+def write_track_csv(path: FsPath, track: Track) -> None:
+    """The observed track, one row per GLOBAL_POSITION_INT (t from time zero, SI units)."""
+    a = track.arrays()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = list(a)
+    np.savetxt(path, np.column_stack([a[c] for c in cols]), delimiter=",", fmt="%.4f",
+               header=",".join(cols), comments="")  # fmt: skip
+
+
+def plot_case(path: FsPath, row: dict[str, Any]) -> None:
+    """Path and track (east right, north up) and y_e over time with the steady window."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mission = load_mission(REPO / "missions" / f"{row['mission']}.yaml")
+    a = row["_track"].arrays()
+    pts = mission.path.sample()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    ax1.plot(pts[:, 1], pts[:, 0], "k--", lw=0.8, label="path")
+    ax1.plot(a["y"], a["x"], "C0", lw=1.0, label="boat (GLOBAL_POSITION_INT)")
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("east (m)")
+    ax1.set_ylabel("north (m)")
+    ax1.legend(fontsize=8)
+    ax2.plot(a["t"], a["y_e"], "C0", lw=0.8)
+    w = row.get("window")
+    if w:
+        ax2.axvspan(w["t0"], w["t1"], color="C2", alpha=0.15, label="steady window")
+        lim = max(1.0, 3.0 * float(row["max_abs"]))
+        ax2.set_ylim(-lim, lim)
+        ax2.legend(fontsize=8)
+    ax2.set_xlabel("t from engage (s)")
+    ax2.set_ylabel("y_e (m)")
+    rms = "" if row.get("rms") is None else f": RMS {row['rms']:.3f} m, mean {row['mean']:+.3f} m"
+    fig.suptitle(f"{row['id']}{rms}", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 # --- CLI ----------------------------------------------------------------------------------------
@@ -732,6 +782,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--laps", type=float, default=1.5, help="laps observed on a loop mission (1.5)"
     )
     p.add_argument("--logs", type=FsPath, metavar="DIR", help="keep the daemon's CSV run logs")
+    p.add_argument(
+        "--tracks", type=FsPath, metavar="DIR", help="write each case's observed track (CSV)"
+    )
+    p.add_argument(
+        "--plot", type=FsPath, metavar="DIR",
+        help="a figure per case (PNG: path and track, y_e over time; needs matplotlib)",
+    )  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the selected cases and exit")
     args = p.parse_args(argv)
     if args.jobs < 1:
@@ -781,7 +838,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )  # fmt: skip
     rows: list[dict[str, Any]] = []
     with _interruptible(), ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_case, c, settings) for c in cases]
+        # longest first, so the matrix ends soon after its longest case (LPT scheduling)
+        nominal = {c: nominal_duration_s(load_mission(c.mission_file), args.laps) for c in cases}
+        ordered = sorted(cases, key=lambda c: -nominal[c])
+        futures = [pool.submit(run_case, c, settings) for c in ordered]
         try:
             for fut in as_completed(futures):
                 rows.append(fut.result())
@@ -794,6 +854,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if not fut.cancelled():
                     with contextlib.suppress(Exception):
                         rows.append(fut.result())
+    for r in rows:
+        if "_track" not in r:
+            continue
+        name = r["id"].replace("/", "_")
+        if args.tracks is not None:
+            write_track_csv(args.tracks / f"{name}.csv", r["_track"])
+        if args.plot is not None:
+            plot_case(args.plot / f"{name}.png", r)
     merged = write_results(args.out, rows, merge=not args.no_merge)
     ran = {r["id"] for r in rows}
     print(markdown([r for r in merged if r["id"] in ran]).split("\n\n")[-1])

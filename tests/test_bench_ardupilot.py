@@ -69,13 +69,13 @@ def test_a_steady_offset_on_the_line_is_measured_with_its_sign():
 
 def test_the_window_starts_after_acquisition_and_the_transient_is_left_out():
     mission = load_mission(ROOT / "missions" / "paper-case2-line.yaml")
-    # 8 m off, closing to -0.05 m over 40 s: acquired when |y_e| < 0.5 m, near t = 37.7 s
+    # 8 m off, closing at 0.2 m/s to -0.05 m: acquired when |y_e| < ACQUIRE_M
     track = synthetic_track(mission, lambda t: max(8.0 - 0.2 * t, -0.05))
     st = bench.case_stats(track, mission.path.length, mission.path.closed)
-    assert st["t_acquired"] == pytest.approx(37.6, abs=0.2)
+    assert st["t_acquired"] == pytest.approx((8.0 - bench.ACQUIRE_M) / 0.2, abs=0.15)
     assert st["window"]["t0"] == pytest.approx(st["t_acquired"] + bench.SETTLE_S, abs=0.11)
     assert st["mean"] == pytest.approx(-0.05, abs=1e-3)
-    assert st["max_abs_all"] < 0.5
+    assert st["max_abs_all"] < bench.ACQUIRE_M
 
 
 def test_a_boat_that_runs_away_is_diverged_and_not_completed():
