@@ -645,9 +645,7 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
             lines.append(f"{head} {r.get('status')}: {r.get('error', '')} | | | | | | | | |")
             continue
         w = r.get("window")
-        window = (
-            f"{w['t0']:.0f}-{w['t1']:.0f} s, s {w['s0']:.0f}-{w['s1']:.0f} m" if w else "none"
-        )
+        window = f"{w['t0']:.0f}-{w['t1']:.0f} s, s {w['s0']:.0f}-{w['s1']:.0f} m" if w else "none"
         completed = "yes" if r["completed"] else f"no (s {r['s_end']:.0f}/{r['length']:.0f})"
         speed = (
             f"{r['sog_mean']:.2f} ({r['asked_mean']:.2f})" if r.get("sog_mean") is not None else ""
@@ -661,7 +659,93 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
             f"{_f(r.get('max_abs'), '.2f')} | {speed} | {r['duration_s']:.0f} | {window} | "
             f"{ended} |"
         )
+    lines += ["", *goals_markdown(rows)]
     return "\n".join(lines) + "\n"
+
+
+DAEMON_OUTPUTS = ("manual-rc", "guided-rate")
+
+
+def goals(rows: Sequence[dict[str, Any]]) -> list[tuple[str, str, str, bool | None]]:
+    """Issue 12's goals against the rows: (goal, case, figure, met); met None: not run."""
+    ok = {r["id"]: r for r in rows if r.get("status") == "ok"}
+    out: list[tuple[str, str, str, bool | None]] = []
+
+    def get(case: Case) -> dict[str, Any] | None:
+        return ok.get(case.id)
+
+    for r in sorted(rows, key=_order):
+        if r["env"] != "calm" or r["output"] not in DAEMON_OUTPUTS:
+            continue
+        good = r.get("status") == "ok" and r["completed"] and not r["diverged"]
+        fig = (
+            f"{'completed' if r.get('completed') else 'NOT completed'}, "
+            f"{'DIVERGED' if r.get('diverged') else 'not diverged'}"
+            if r.get("status") == "ok"
+            else str(r.get("status"))
+        )
+        out.append(("completes, never diverges", r["id"], fig, good))
+
+    def metric(goal: str, case: Case, key: str, limit: float, absolute: bool = False) -> None:
+        r = get(case)
+        if r is None or r.get(key) is None:
+            out.append((goal, case.id, "not run" if r is None else "no steady window", None))
+            return
+        v = abs(r[key]) if absolute else r[key]
+        out.append((goal, case.id, f"{r[key]:+.3f} m" if key == "mean" else f"{v:.3f} m",
+                    v <= limit))  # fmt: skip
+
+    for o in DAEMON_OUTPUTS:
+        c = Case("paper-case2-line", "motorboat", o)
+        metric("line 5 m/s, calm: RMS <= 0.05 m", c, "rms", 0.05)
+        metric("line 5 m/s, calm: abs(mean) <= 0.02 m", c, "mean", 0.02, absolute=True)
+        r = get(c)
+        if r is not None and r.get("sog_mean") is not None:
+            err = r["sog_mean"] / r["asked_mean"] - 1.0
+            out.append(("line 5 m/s, calm: speed within 2 %", c.id,
+                        f"{r['sog_mean']:.3f} m/s ({err:+.1%})", abs(err) <= 0.02))  # fmt: skip
+        else:
+            out.append(("line 5 m/s, calm: speed within 2 %", c.id, "not run", None))
+    for o in DAEMON_OUTPUTS:
+        c = Case("paper-case2-line", "motorboat", o, "wind")
+        metric("line, 3 m/s wind and waves: RMS <= 0.10 m", c, "rms", 0.10)
+    for f in FRAMES:
+        for o in DAEMON_OUTPUTS:
+            c = Case("paper-case1-circle", f, o)
+            metric("circle R 50 m: abs(mean) <= 0.05 m", c, "mean", 0.05, absolute=True)
+    for o in DAEMON_OUTPUTS:
+        c = Case("paper-case2-line", "motorboat", o, "current")
+        metric("line in a 0.5 m/s current: abs(mean) <= 0.1 m", c, "mean", 0.1, absolute=True)
+    for r in sorted(rows, key=_order):
+        if r["output"] not in DAEMON_OUTPUTS:
+            continue
+        auto = get(Case(r["mission"], r["frame"], "auto", r["env"]))
+        mine = ok.get(r["id"])
+        goal = "lower steady RMS than ArduPilot AUTO"
+        if mine is None or auto is None or mine.get("rms") is None or auto.get("rms") is None:
+            out.append((goal, r["id"], "not run or no steady window", None))
+            continue
+        out.append((goal, r["id"], f"{mine['rms']:.3f} vs AUTO {auto['rms']:.3f} m",
+                    mine["rms"] < auto["rms"]))  # fmt: skip
+    return out
+
+
+def goals_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    g = goals(rows)
+    met = sum(1 for *_, m in g if m)
+    lines = [
+        "## Issue 12's goals",
+        "",
+        f"{met} of {len(g)} met ({sum(1 for *_, m in g if m is None)} not measured).",
+        "",
+        "| goal | case | figure | met |",
+        "|---|---|---|---|",
+    ]
+    for goal, case, fig, m in g:
+        lines.append(
+            f"| {goal} | {case} | {fig} | {'-' if m is None else ('yes' if m else '**no**')} |"
+        )
+    return lines
 
 
 def merge_rows(old: Sequence[dict[str, Any]], new: Sequence[dict[str, Any]]) -> list[dict]:
@@ -778,9 +862,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--max-seconds", type=float, metavar="S",
         help="cap each case's observation at S s after time zero (a capped case is marked)",
     )  # fmt: skip
-    p.add_argument(
-        "--laps", type=float, default=1.5, help="laps observed on a loop mission (1.5)"
-    )
+    p.add_argument("--laps", type=float, default=1.5, help="laps observed on a loop mission (1.5)")
     p.add_argument("--logs", type=FsPath, metavar="DIR", help="keep the daemon's CSV run logs")
     p.add_argument(
         "--tracks", type=FsPath, metavar="DIR", help="write each case's observed track (CSV)"
@@ -790,6 +872,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="a figure per case (PNG: path and track, y_e over time; needs matplotlib)",
     )  # fmt: skip
     p.add_argument("--list", action="store_true", help="list the selected cases and exit")
+    p.add_argument(
+        "--render", action="store_true", help="only rewrite --out from the JSON beside it"
+    )
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
@@ -806,6 +891,7 @@ def _default_sitl() -> None:
 @contextlib.contextmanager
 def _interruptible() -> Iterator[None]:
     """SIGTERM as Ctrl-C: set STOP, so every case stops its processes and returns."""
+
     def on_term(signum: int, frame: Any) -> None:
         STOP.set()
 
@@ -826,6 +912,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.list:
         for c in cases:
             print(c.id)
+        return 0
+    if args.render:
+        rows = json.loads(args.out.with_suffix(".json").read_text(encoding="utf-8"))["cases"]
+        args.out.write_text(markdown(rows), encoding="utf-8")
+        print(f"written: {args.out}", file=sys.stderr)
         return 0
     _default_sitl()
     REVISION = git_revision()

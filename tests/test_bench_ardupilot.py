@@ -120,15 +120,16 @@ def _row(case, rms, revision):
     return {
         "id": case.id, "mission": case.mission, "frame": case.frame, "output": case.output,
         "env": case.env, "status": "ok", "revision": revision, "completed": True,
-        "diverged": False, "rms": rms, "mean": 0.01, "max_abs": 0.2, "sog_mean": 4.9,
+        "diverged": False, "rms": rms, "mean": 0.01, "max_abs": 0.2, "sog_mean": 4.95,
         "asked_mean": 5.0, "duration_s": 110.0, "s_end": 563.0, "length": 565.7,
         "window": {"t0": 20.0, "t1": 100.0, "s0": 80.0, "s1": 555.0}, "ended": "reached the end",
     }  # fmt: skip
 
 
 def test_results_keep_the_other_cases_and_replace_a_rerun_one(tmp_path):
-    a, b = bench.Case("paper-case2-line", "motorboat", "manual-rc"), bench.Case(
-        "paper-case2-line", "motorboat", "auto"
+    a, b = (
+        bench.Case("paper-case2-line", "motorboat", "manual-rc"),
+        bench.Case("paper-case2-line", "motorboat", "auto"),
     )
     out = tmp_path / "ardupilot.md"
     bench.write_results(out, [_row(a, 0.5, "rev1"), _row(b, 0.13, "rev1")])
@@ -139,3 +140,21 @@ def test_results_keep_the_other_cases_and_replace_a_rerun_one(tmp_path):
     text = out.read_text()
     assert "`rev1`, `rev2`" in text
     assert "| paper-case2-line | calm | motorboat | manual-rc | yes | no | 0.040 |" in text
+
+
+def test_the_goals_are_checked_against_the_rows():
+    line = bench.Case("paper-case2-line", "motorboat", "manual-rc")
+    auto = bench.Case("paper-case2-line", "motorboat", "auto")
+    rows = [_row(line, 0.04, "r"), _row(auto, 0.13, "r")]
+    got = {(g, c): m for g, c, _, m in bench.goals(rows)}
+    assert got[("line 5 m/s, calm: RMS <= 0.05 m", line.id)] is True
+    assert got[("line 5 m/s, calm: speed within 2 %", line.id)] is True  # 4.95 of 5: -1 %
+    assert got[("lower steady RMS than ArduPilot AUTO", line.id)] is True
+    assert got[("completes, never diverges", line.id)] is True
+    rows[0]["rms"], rows[0]["sog_mean"] = 0.2, 4.8
+    got = {(g, c): m for g, c, _, m in bench.goals(rows)}
+    assert got[("line 5 m/s, calm: RMS <= 0.05 m", line.id)] is False
+    assert got[("line 5 m/s, calm: speed within 2 %", line.id)] is False
+    assert got[("lower steady RMS than ArduPilot AUTO", line.id)] is False
+    guided = bench.Case("paper-case2-line", "motorboat", "guided-rate")
+    assert got[("line 5 m/s, calm: RMS <= 0.05 m", guided.id)] is None  # not run
