@@ -537,6 +537,8 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
             progress(case, f"engaged {t_zero - t_start:.1f} s after start")
             track, why = observe(obs, mission, t_zero, stop_at, limit, case, alive)
             row["ended"] = why
+            if STOP.is_set():  # Ctrl-C reaches the daemon too: its exit is no result
+                raise Stopped
             if daemon is not None:
                 row["daemon_alive_at_end"] = daemon.proc.poll() is None
                 if daemon.proc.poll() is None:
@@ -635,6 +637,16 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         "- **Duration**: time zero to completion, or to the end of the observation (a capped "
         "case says so in 'ended').",
         "",
+        *table_markdown(rows),
+        "",
+        *goals_markdown(rows),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The per-case table."""
+    lines = [
         "| mission | env | frame | output | completed | diverged | steady RMS y_e (m) | "
         "mean y_e (m) | max abs y_e (m) | speed (asked) m/s | duration (s) | window | ended |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -659,8 +671,7 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
             f"{_f(r.get('max_abs'), '.2f')} | {speed} | {r['duration_s']:.0f} | {window} | "
             f"{ended} |"
         )
-    lines += ["", *goals_markdown(rows)]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 DAEMON_OUTPUTS = ("manual-rc", "guided-rate")
@@ -955,7 +966,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             plot_case(args.plot / f"{name}.png", r)
     merged = write_results(args.out, rows, merge=not args.no_merge)
     ran = {r["id"] for r in rows}
-    print(markdown([r for r in merged if r["id"] in ran]).split("\n\n")[-1])
+    print("\n".join(table_markdown([r for r in merged if r["id"] in ran])))
     print(f"written: {args.out} and {args.out.with_suffix('.json')}", file=sys.stderr)
     return 130 if STOP.is_set() else 0
 
