@@ -30,9 +30,12 @@ Per case (:func:`case_stats`):
   speed at each sample's s);
 * completed: s reached the end less ``END_TOL_M`` (WP_RADIUS of rover.parm) on an open path, or
   one full lap on a loop (the observation goes on to ``--laps`` laps);
-* diverged: |y_e| > ``DIVERGED_M`` after acquisition (the case stops there), or never acquired
-  and still beyond it at the end;
-* duration: time zero to completion (or to the end of the observation).
+* diverged: |y_e| > ``DIVERGED_M`` after acquisition, or, before it, more than ``DIVERGED_M``
+  beyond the first sample's |y_e| (the case stops there);
+* duration: time zero to completion (or to the end of the observation);
+* truth: the same window's RMS and mean of y_e from the simulator's own position (SIMSTATE,
+  ArduPilot's SITL truth), beside the EKF's: what the boat really did, and how far the
+  estimate that both the daemon and AUTO steer by is from it.
 
 Time zero is the daemon's ``-> ENGAGED`` line, or, for AUTO, the HEARTBEAT that shows AUTO and
 armed. Speed in AUTO: WP_SPEED is set (PARAM_SET, confirmed) to the mission's first leg speed,
@@ -116,7 +119,8 @@ DIVERGED_M = 20.0  # |y_e| beyond this after acquisition: diverged (m)
 TRACK_WINDOW_M = 15.0  # the tracking projection searches s_prev +- this (+ the distance moved)
 PROGRESS_EVERY_S = 60.0  # a progress line per case this often (s)
 STOPPED_M_S = 0.2  # slower than this over ground ...
-STOPPED_FOR_S = 10.0  # ... for this long, after MIN_SETTLE_S: the boat has stopped (its end)
+STOPPED_FOR_S = 30.0  # ... for this long, after MIN_SETTLE_S: the boat has stopped (its end;
+# a skid boat pivoting on the spot in AUTO is slow, 5 pi deg/s at full steer: SIM_Sailboat.cpp)
 AUTO_MODE = 10  # Rover's custom_mode AUTO (Rover/mode.h)
 OBS_RATE_HZ = 10.0  # GLOBAL_POSITION_INT on the observer's link
 ENGAGE_TIMEOUT_S = 90.0
@@ -162,12 +166,13 @@ class Track:
     phi_e: list[float] = field(default_factory=list)  # rad, course error
     sog: list[float] = field(default_factory=list)  # m/s, speed over ground
     asked: list[float] = field(default_factory=list)  # m/s, the leg's speed at s
+    y_e_true: list[float] = field(default_factory=list)  # m, the same from SIMSTATE (NaN: none)
 
     def add(self, t: float, x: float, y: float, s: float, y_e: float, phi_e: float,
-            sog: float, asked: float) -> None:  # fmt: skip
+            sog: float, asked: float, y_e_true: float = math.nan) -> None:  # fmt: skip
         for name, value in zip(
-            ("t", "x", "y", "s", "y_e", "phi_e", "sog", "asked"),
-            (t, x, y, s, y_e, phi_e, sog, asked),
+            ("t", "x", "y", "s", "y_e", "phi_e", "sog", "asked", "y_e_true"),
+            (t, x, y, s, y_e, phi_e, sog, asked, y_e_true),
             strict=True,
         ):
             getattr(self, name).append(float(value))
@@ -205,7 +210,8 @@ def case_stats(track: Track, length: float, closed: bool) -> dict[str, Any]:
     acq = np.nonzero(ok)[0]
     if not acq.size:
         out.update(
-            diverged=bool(t.size == 0 or abs(y_e[-1]) > DIVERGED_M), t_acquired=None,
+            diverged=bool(t.size == 0 or np.max(np.abs(y_e)) > DIVERGED_M + abs(y_e[0])),
+            t_acquired=None,
             window=None, rms=None, mean=None, max_abs=None, max_abs_all=None, sog_mean=None,
             asked_mean=None, progress_m_s=None,
         )  # fmt: skip
@@ -241,6 +247,10 @@ def case_stats(track: Track, length: float, closed: bool) -> dict[str, Any]:
     out["rms"] = float(np.sqrt(np.mean(w**2)))
     out["mean"] = float(np.mean(w))
     out["max_abs"] = float(np.max(np.abs(w)))
+    true = a["y_e_true"][idx] if a["y_e_true"].size == t.size else np.array([])
+    true = true[np.isfinite(true)]
+    out["rms_true"] = float(np.sqrt(np.mean(true**2))) if true.size >= 10 else None
+    out["mean_true"] = float(np.mean(true)) if true.size >= 10 else None
     out["sog_mean"] = float(np.mean(a["sog"][idx]))
     out["asked_mean"] = float(np.mean(a["asked"][idx]))
     dt = float(t[idx[-1]] - t[idx[0]])
@@ -414,13 +424,17 @@ def observe(
     t_base = 0.0
     acquired = False
     moving_at = 0.0  # the last time the boat was faster than STOPPED_M_S
+    true_xy: tuple[Any, Any] | None = None  # the last SIMSTATE position (x, y)
     next_progress = PROGRESS_EVERY_S
     while True:
         if STOP.is_set():
             raise Stopped
         if not alive():
             return track, "the daemon exited"
-        msg = wait_message(link, "GLOBAL_POSITION_INT", 1.0)
+        msg = wait_message(link, ["GLOBAL_POSITION_INT", "SIMSTATE"], 1.0)
+        if msg is not None and msg.get_type() == "SIMSTATE":
+            true_xy = frame.to_local(msg.lat * 1e-7, msg.lng * 1e-7)
+            continue
         if msg is None:
             if track.t and time.monotonic() - t_zero > limit_s:
                 return track, "time limit"
@@ -433,10 +447,15 @@ def observe(
         vn, ve = msg.vx * 1e-2, msg.vy * 1e-2
         s, y_e, phi_e = tracker.update(float(x), float(y), math.atan2(ve, vn))
         s_in = s % path.length if path.closed else s
-        track.add(t, x, y, s, y_e, phi_e, math.hypot(vn, ve), speeds.at(s_in))
+        y_e_true = math.nan
+        if true_xy is not None:  # the simulator's truth, about the same s
+            xt, yt = float(true_xy[0]), float(true_xy[1])
+            st = path.project_near(xt, yt, s, 5.0)
+            y_e_true = float(serret_frenet_errors(xt, yt, 0.0, 0.0, path.eval(st)).y_e)
+        track.add(t, x, y, s, y_e, phi_e, math.hypot(vn, ve), speeds.at(s_in), y_e_true)
         if abs(y_e) < ACQUIRE_M and abs(phi_e) < math.radians(ACQUIRE_COURSE_DEG):
             acquired = True
-        if acquired and abs(y_e) > DIVERGED_M:
+        if abs(y_e) > (DIVERGED_M if acquired else DIVERGED_M + abs(track.y_e[0])):
             return track, f"diverged: |y_e| {abs(y_e):.1f} m at t {t:.0f} s"
         if s >= stop_at_s:
             return track, "reached the end"
@@ -493,6 +512,7 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
                 raise Stopped
             obs = sitl.link
             request_interval(obs, mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, OBS_RATE_HZ)
+            request_interval(obs, mavutil.mavlink.MAVLINK_MSG_ID_SIMSTATE, OBS_RATE_HZ)
             if case.env == "current":
                 set_param(obs, "SIM_TIDE_SPEED", TIDE_SPEED_M_S)
                 set_param(obs, "SIM_TIDE_DIR", TIDE_DIR_DEG)
@@ -628,12 +648,15 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         "Corners are inside it.",
         f"- **Completed**: s within {END_TOL_M:g} m of the end, or one full lap of a loop; "
         "loops are observed for `--laps` laps. **Diverged**: |y_e| > "
-        f"{DIVERGED_M:g} m after acquisition, or never acquired and beyond it at the end.",
+        f"{DIVERGED_M:g} m after acquisition, or before it {DIVERGED_M:g} m more than at "
+        "time zero (the case stops there).",
         "- **Speed**: mean speed over ground in the window (mean asked in brackets: the "
         "leg's speed). AUTO's speed was matched by setting WP_SPEED to the mission's first "
         "leg speed (PARAM_SET, confirmed); the uploaded mission also has a DO_CHANGE_SPEED per "
         "leg. CRUISE_SPEED/CRUISE_THROTTLE stay at rover.parm's 5 m/s at 30 % (the throttle "
         "feed-forward's calibration, not a target).",
+        "- **Truth**: the same window's y_e from SIMSTATE (the simulator's own position, "
+        "not the EKF's that the daemon and AUTO steer by).",
         "- **Duration**: time zero to completion, or to the end of the observation (a capped "
         "case says so in 'ended').",
         "",
@@ -648,13 +671,14 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
     """The per-case table."""
     lines = [
         "| mission | env | frame | output | completed | diverged | steady RMS y_e (m) | "
-        "mean y_e (m) | max abs y_e (m) | speed (asked) m/s | duration (s) | window | ended |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "mean y_e (m) | max abs y_e (m) | truth RMS / mean (m) | speed (asked) m/s | "
+        "duration (s) | window | ended |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(rows, key=_order):
         head = f"| {r['mission']} | {r['env']} | {r['frame']} | {r['output']} |"
         if r.get("status") != "ok":
-            lines.append(f"{head} {r.get('status')}: {r.get('error', '')} | | | | | | | | |")
+            lines.append(f"{head} {r.get('status')}: {r.get('error', '')} |" + " |" * 9)
             continue
         w = r.get("window")
         window = f"{w['t0']:.0f}-{w['t1']:.0f} s, s {w['s0']:.0f}-{w['s1']:.0f} m" if w else "none"
@@ -662,13 +686,17 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
         speed = (
             f"{r['sog_mean']:.2f} ({r['asked_mean']:.2f})" if r.get("sog_mean") is not None else ""
         )
+        truth = (
+            f"{r['rms_true']:.3f} / {r['mean_true']:+.3f}" if r.get("rms_true") is not None else ""
+        )
         ended = r.get("ended", "")
         if r.get("capped") and ended == "time limit":
             ended = f"capped at {r['limit_s']:.0f} s"
         lines.append(
             f"{head} {completed} | {'**yes**' if r['diverged'] else 'no'} | "
             f"{_f(r.get('rms'), '.3f')} | {_f(r.get('mean'), '+.3f')} | "
-            f"{_f(r.get('max_abs'), '.2f')} | {speed} | {r['duration_s']:.0f} | {window} | "
+            f"{_f(r.get('max_abs'), '.2f')} | {truth} | {speed} | {r['duration_s']:.0f} | "
+            f"{window} | "
             f"{ended} |"
         )
     return lines

@@ -33,9 +33,12 @@ def load_bench() -> ModuleType:
 bench = load_bench()
 
 
-def synthetic_track(mission, offset, speed=5.0, rate_hz=10.0, t_end=None, wobble=0.0):
+def synthetic_track(
+    mission, offset, speed=5.0, rate_hz=10.0, t_end=None, wobble=0.0, estimate_bias=0.0
+):
     """A boat on the mission's path, ``offset(t)`` m to its right, at ``speed``, observed at
-    ``rate_hz``: the track the observer would build from it."""
+    ``rate_hz``: the track the observer would build from it; the truth (SIMSTATE) is
+    ``estimate_bias`` m left of what the estimate (GLOBAL_POSITION_INT) says."""
     path = mission.path
     t_end = t_end if t_end is not None else path.length / speed
     tracker = bench.PathTracker(path, s_start=0.0)
@@ -47,14 +50,17 @@ def synthetic_track(mission, offset, speed=5.0, rate_hz=10.0, t_end=None, wobble
         x = g.x - d * math.sin(g.phi)  # right of the tangent (x north, y east)
         y = g.y + d * math.cos(g.phi)
         s, y_e, phi_e = tracker.update(x, y, g.phi)
-        track.add(t, x, y, s, y_e, phi_e, speed, mission.speeds.at(s % path.length))
+        asked = mission.speeds.at(s % path.length)
+        track.add(t, x, y, s, y_e, phi_e, speed, asked, y_e - estimate_bias)
     return track
 
 
 def test_a_steady_offset_on_the_line_is_measured_with_its_sign():
     mission = load_mission(ROOT / "missions" / "paper-case2-line.yaml")
-    track = synthetic_track(mission, lambda t: 0.3, wobble=0.1)
+    track = synthetic_track(mission, lambda t: 0.3, wobble=0.1, estimate_bias=0.25)
     st = bench.case_stats(track, mission.path.length, mission.path.closed)
+    assert st["mean_true"] == pytest.approx(0.05, abs=0.01)
+    assert st["rms_true"] == pytest.approx(math.sqrt(0.05**2 + 0.005), abs=0.01)
     assert st["completed"] and not st["diverged"]
     # a 0.3 m offset plus a 0.1 m sine: mean 0.3, RMS sqrt(0.09 + 0.005)
     assert st["mean"] == pytest.approx(0.3, abs=0.01)
@@ -158,3 +164,15 @@ def test_the_goals_are_checked_against_the_rows():
     assert got[("lower steady RMS than ArduPilot AUTO", line.id)] is False
     guided = bench.Case("paper-case2-line", "motorboat", "guided-rate")
     assert got[("line 5 m/s, calm: RMS <= 0.05 m", guided.id)] is None  # not run
+
+
+def test_a_boat_that_never_acquires_the_path_and_drifts_off_is_diverged():
+    mission = load_mission(ROOT / "missions" / "paper-case2-line.yaml")
+    drifting = synthetic_track(mission, lambda t: -5.0 - t, t_end=30.0)  # 5 m off, then 35 m
+    st = bench.case_stats(drifting, mission.path.length, mission.path.closed)
+    assert st["t_acquired"] is None and st["diverged"] and st["rms"] is None
+    # from the circle's centre, 50 m off and closing: not acquired yet, but not diverged
+    circle = load_mission(ROOT / "missions" / "paper-case1-circle.yaml")
+    closing = synthetic_track(circle, lambda t: -50.0 + t, t_end=30.0)
+    st = bench.case_stats(closing, circle.path.length, circle.path.closed)
+    assert st["t_acquired"] is None and not st["diverged"]
