@@ -17,7 +17,10 @@ own link on SERIAL1 (tcp 5762, sysid 250), from ArduPilot's GLOBAL_POSITION_INT 
 1e-7 deg, velocity over ground), projected onto the mission's path with the project's own path
 code (``Path.project_near``, a tracking projection that follows s along the path, so a
 figure-eight's crossing or the next line of a survey never captures it) and eq. (3) of
-``usv_companion.frenet``. Nothing is read from the daemon's log but its ENGAGED line (time zero).
+``usv_companion.frenet``. Where the start is ambiguous (no ``s0`` in the mission and the boat
+as near to two branches, as at a figure-eight's crossing) one tracker per branch runs, and the
+one with the least sum of y_e^2 is taken (:class:`MultiTracker`). Nothing is read from the
+daemon's log but its ENGAGED line (time zero).
 
 Per case (:func:`case_stats`):
 
@@ -152,6 +155,58 @@ class PathTracker:
         geo = self.path.eval(self.s)
         err = serret_frenet_errors(x, y, course, 0.0, geo)
         return self.s, float(err.y_e), float(err.phi_e)
+
+
+def start_candidates(
+    path: Path, x: float, y: float, s0: float | None = None, tie_m: float = 5.0
+) -> list[float]:
+    """Where along ``path`` a boat at (x, y) may be starting: ``[s0]`` when the mission gives
+    s0, else every local minimum of the distance to the path within ``tie_m`` of the nearest
+    (a figure-eight's crossing has two, one per branch; the daemon picks one by itself)."""
+    if s0 is not None:
+        return [float(s0)]
+    n = int(min(max(path.length / 0.5, 64), 200_000)) + 1
+    s = np.linspace(0.0, path.length, n, endpoint=not path.closed)  # closed: s = L is s = 0
+    g = path.eval(s)
+    d = np.hypot(g.x - x, g.y - y)
+    if path.closed:
+        prev, nxt = np.roll(d, 1), np.roll(d, -1)
+    else:
+        prev = np.concatenate([[np.inf], d[:-1]])
+        nxt = np.concatenate([d[1:], [np.inf]])
+    minima = np.nonzero((d <= prev) & (d <= nxt) & (d <= d.min() + tie_m))[0]
+    found: list[float] = []
+
+    def apart(a: float, b: float) -> float:
+        gap = abs(a - b)
+        return min(gap, path.length - gap) if path.closed else gap
+
+    for i in minima:
+        si = path.project_near(x, y, float(s[i]), 1.0)
+        if path.closed:
+            si %= path.length
+        if all(apart(si, f) > 2.0 for f in found):
+            found.append(si)
+    return found or [path.project(x, y)]
+
+
+class MultiTracker:
+    """A :class:`PathTracker` per start candidate; the one whose sum of y_e^2 is the least so
+    far is the boat's (the wrong branch of a crossing soon leaves the boat metres off)."""
+
+    def __init__(self, path: Path, candidates: Sequence[float]):
+        self.trackers = [PathTracker(path, s) for s in candidates]
+        self.cost = np.zeros(len(self.trackers))
+
+    def update(self, x: float, y: float, course: float) -> list[tuple[float, float, float]]:
+        """(s, y_e, phi_e) of each hypothesis for this position (see PathTracker.update)."""
+        out = [tr.update(x, y, course) for tr in self.trackers]
+        self.cost += np.array([e[1] ** 2 for e in out])
+        return out
+
+    @property
+    def best(self) -> int:
+        return int(np.argmin(self.cost))
 
 
 @dataclass
@@ -417,9 +472,10 @@ def observe(
 
     frame = LocalFrame(*(mission.origin or (0.0, 0.0)))
     path = mission.path
-    tracker = PathTracker(path, s_start=mission.s0 if mission.s0 is not None else 0.0)
+    tracker: MultiTracker | None = None
     speeds = mission.speeds
-    track = Track()
+    tracks = [Track()]
+    track = tracks[0]
     boot0: float | None = None
     t_base = 0.0
     acquired = False
@@ -445,14 +501,21 @@ def observe(
         t = t_base + (msg.time_boot_ms * 1e-3 - boot0)
         x, y = frame.to_local(msg.lat * 1e-7, msg.lon * 1e-7)
         vn, ve = msg.vx * 1e-2, msg.vy * 1e-2
-        s, y_e, phi_e = tracker.update(float(x), float(y), math.atan2(ve, vn))
-        s_in = s % path.length if path.closed else s
-        y_e_true = math.nan
-        if true_xy is not None:  # the simulator's truth, about the same s
-            xt, yt = float(true_xy[0]), float(true_xy[1])
-            st = path.project_near(xt, yt, s, 5.0)
-            y_e_true = float(serret_frenet_errors(xt, yt, 0.0, 0.0, path.eval(st)).y_e)
-        track.add(t, x, y, s, y_e, phi_e, math.hypot(vn, ve), speeds.at(s_in), y_e_true)
+        if tracker is None:
+            tracker = MultiTracker(path, start_candidates(path, float(x), float(y), mission.s0))
+            tracks = [Track() for _ in tracker.trackers]
+        for tr, (s, y_e, phi_e) in zip(
+            tracks, tracker.update(float(x), float(y), math.atan2(ve, vn)), strict=True
+        ):
+            s_in = s % path.length if path.closed else s
+            y_e_true = math.nan
+            if true_xy is not None:  # the simulator's truth, about the same s
+                xt, yt = float(true_xy[0]), float(true_xy[1])
+                st = path.project_near(xt, yt, s, 5.0)
+                y_e_true = float(serret_frenet_errors(xt, yt, 0.0, 0.0, path.eval(st)).y_e)
+            tr.add(t, x, y, s, y_e, phi_e, math.hypot(vn, ve), speeds.at(s_in), y_e_true)
+        track = tracks[tracker.best]
+        s, y_e, phi_e = track.s[-1], track.y_e[-1], track.phi_e[-1]
         if abs(y_e) < ACQUIRE_M and abs(phi_e) < math.radians(ACQUIRE_COURSE_DEG):
             acquired = True
         if abs(y_e) > (DIVERGED_M if acquired else DIVERGED_M + abs(track.y_e[0])):

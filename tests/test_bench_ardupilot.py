@@ -176,3 +176,25 @@ def test_a_boat_that_never_acquires_the_path_and_drifts_off_is_diverged():
     closing = synthetic_track(circle, lambda t: -50.0 + t, t_end=30.0)
     st = bench.case_stats(closing, circle.path.length, circle.path.closed)
     assert st["t_acquired"] is None and not st["diverged"]
+
+
+def test_at_a_crossing_both_branches_are_tracked_and_the_boats_one_is_taken():
+    """The boat leaves the figure-eight's crossing on the branch of s = L/2 (the daemon's own
+    choice, which the observer does not read): the tracker of that branch wins."""
+    mission = load_mission(ROOT / "missions" / "figure-eight.yaml")
+    path, L = mission.path, mission.path.length
+    s_true0 = L / 2.0
+    g0 = path.eval(s_true0)
+    candidates = bench.start_candidates(path, g0.x, g0.y, mission.s0)
+    assert len(candidates) == 2 and min(abs(c - s_true0) for c in candidates) < 0.5
+    multi = bench.MultiTracker(path, candidates)
+    worst = 0.0
+    for t in np.arange(0.0, 60.0, 0.2):
+        g = path.eval(s_true0 + 1.5 * t)
+        x, y = g.x - 0.3 * math.sin(g.phi), g.y + 0.3 * math.cos(g.phi)  # 0.3 m right
+        est = multi.update(x, y, g.phi)
+        worst = max(worst, *(abs(e[1]) for e in est))
+    s, y_e, _ = est[multi.best]
+    assert y_e == pytest.approx(0.3, abs=0.01)
+    assert (s - s_true0) % L == pytest.approx(90.0, abs=0.5)
+    assert worst > 3.0  # the other branch's tracker had the boat metres off
