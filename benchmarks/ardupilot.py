@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import json
 import math
 import os
@@ -119,6 +120,7 @@ SETTLE_S = 10.0  # and this long after acquisition (s)
 END_MARGIN_M = 10.0  # the window ends this far before the end of an open path (m)
 END_TOL_M = 3.0  # completed within this of the end (m): WP_RADIUS in rover.parm
 DIVERGED_M = 20.0  # |y_e| beyond this after acquisition: diverged (m)
+LOCK_M = 10.0  # the tracking locks on when the boat is first this near the path (m)
 TRACK_WINDOW_M = 15.0  # the tracking projection searches s_prev +- this (+ the distance moved)
 PROGRESS_EVERY_S = 60.0  # a progress line per case this often (s)
 STOPPED_M_S = 0.2  # slower than this over ground ...
@@ -236,9 +238,10 @@ class Track:
         return {k: np.asarray(v, dtype=float) for k, v in asdict(self).items()}
 
 
-def completion_target(length: float, closed: bool) -> float:
-    """s at which the case counts as completed (m): the end less END_TOL_M, or one lap."""
-    return length if closed else length - END_TOL_M
+def completion_target(length: float, closed: bool, s_lock: float = 0.0) -> float:
+    """s at which the case counts as completed (m): the end less END_TOL_M, or one lap from
+    ``s_lock``, where the tracking locked on."""
+    return s_lock + length if closed else length - END_TOL_M
 
 
 def case_stats(track: Track, length: float, closed: bool) -> dict[str, Any]:
@@ -255,9 +258,12 @@ def case_stats(track: Track, length: float, closed: bool) -> dict[str, Any]:
     out: dict[str, Any] = {
         "length": float(length),
         "samples": int(t.size),
-        "s_end": float(s[-1]) if t.size else None,
+        "s_end": float(s[-1]) if t.size and np.isfinite(s[-1]) else None,
     }
-    target = completion_target(length, closed)
+    finite = np.nonzero(np.isfinite(s))[0]
+    s_lock = float(s[finite[0]]) if finite.size else math.nan
+    out["s_lock"] = s_lock if finite.size else None
+    target = completion_target(length, closed, s_lock) if finite.size else math.inf
     done = np.nonzero(s >= target)[0] if t.size else np.array([], dtype=int)
     out["completed"] = bool(done.size)
     out["duration_s"] = float(t[done[0]] if done.size else (t[-1] if t.size else 0.0))
@@ -457,13 +463,18 @@ def observe(
     link: Any,
     mission: Mission,
     t_zero: float,
-    stop_at_s: float,
+    laps: float,
     limit_s: float,
     case: Case,
     alive: Callable[[], bool],
 ) -> tuple[Track, str]:
     """GLOBAL_POSITION_INT on the observer's link, tracked along the mission's path, until s
-    reaches ``stop_at_s``, the boat diverges, ``alive()`` fails or ``limit_s`` after time zero.
+    reaches the end (less END_TOL_M; a loop: ``laps`` laps from where the tracking locked on),
+    the boat diverges, ``alive()`` fails or ``limit_s`` after time zero.
+
+    The tracking locks on when the boat is first within LOCK_M of the path (a boat at a
+    circle's centre is as near to every point of it); before that, s is NaN and y_e the
+    distance to the nearest point of the path, signed as eq. (3) there.
 
     Times are the vehicle's time_boot_ms, anchored at the first sample's arrival (wall).
     Returns the track and why it ended.
@@ -473,6 +484,8 @@ def observe(
     frame = LocalFrame(*(mission.origin or (0.0, 0.0)))
     path = mission.path
     tracker: MultiTracker | None = None
+    locks: list[float] = []
+    stop_at_s = math.inf
     speeds = mission.speeds
     tracks = [Track()]
     track = tracks[0]
@@ -502,8 +515,21 @@ def observe(
         x, y = frame.to_local(msg.lat * 1e-7, msg.lon * 1e-7)
         vn, ve = msg.vx * 1e-2, msg.vy * 1e-2
         if tracker is None:
-            tracker = MultiTracker(path, start_candidates(path, float(x), float(y), mission.s0))
-            tracks = [Track() for _ in tracker.trackers]
+            s_near = path.project(float(x), float(y))
+            err = serret_frenet_errors(x, y, math.atan2(ve, vn), 0.0, path.eval(s_near))
+            near = path.eval(s_near)
+            if math.hypot(x - near.x, y - near.y) > LOCK_M:
+                track.add(t, x, y, math.nan, err.y_e, err.phi_e, math.hypot(vn, ve),
+                          speeds.at(s_near), math.nan)  # fmt: skip
+                s, y_e = math.nan, float(err.y_e)
+                if abs(y_e) > DIVERGED_M + abs(track.y_e[0]):
+                    return track, f"diverged: |y_e| {abs(y_e):.1f} m at t {t:.0f} s"
+                if t > limit_s:
+                    return track, "time limit"
+                continue
+            tracker = MultiTracker(path, start_candidates(path, float(x), float(y)))
+            tracks = [copy.deepcopy(track) for _ in tracker.trackers]
+            locks = [tr.s for tr in tracker.trackers]
         for tr, (s, y_e, phi_e) in zip(
             tracks, tracker.update(float(x), float(y), math.atan2(ve, vn)), strict=True
         ):
@@ -516,6 +542,10 @@ def observe(
             tr.add(t, x, y, s, y_e, phi_e, math.hypot(vn, ve), speeds.at(s_in), y_e_true)
         track = tracks[tracker.best]
         s, y_e, phi_e = track.s[-1], track.y_e[-1], track.phi_e[-1]
+        if path.closed:
+            stop_at_s = locks[tracker.best] + laps * path.length
+        else:
+            stop_at_s = path.length - END_TOL_M
         if abs(y_e) < ACQUIRE_M and abs(phi_e) < math.radians(ACQUIRE_COURSE_DEG):
             acquired = True
         if abs(y_e) > (DIVERGED_M if acquired else DIVERGED_M + abs(track.y_e[0])):
@@ -562,9 +592,6 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
         limit = float(settings.max_s)  # type: ignore[arg-type]
     row["limit_s"] = limit
     row["capped"] = capped
-    stop_at = mission.path.length * settings.laps if mission.path.closed else (
-        mission.path.length - END_TOL_M
-    )  # fmt: skip
     extra = ("motorboat.parm",) if case.env == "wind" else ()
     progress(case, f"starting ({'capped at ' if capped else 'timeout '}{limit:.0f} s)")
     t_start = time.monotonic()
@@ -618,7 +645,7 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
 
             row["engage_s"] = t_zero - t_start
             progress(case, f"engaged {t_zero - t_start:.1f} s after start")
-            track, why = observe(obs, mission, t_zero, stop_at, limit, case, alive)
+            track, why = observe(obs, mission, t_zero, settings.laps, limit, case, alive)
             row["ended"] = why
             if STOP.is_set():  # Ctrl-C reaches the daemon too: its exit is no result
                 raise Stopped
@@ -745,7 +772,9 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
             continue
         w = r.get("window")
         window = f"{w['t0']:.0f}-{w['t1']:.0f} s, s {w['s0']:.0f}-{w['s1']:.0f} m" if w else "none"
-        completed = "yes" if r["completed"] else f"no (s {r['s_end']:.0f}/{r['length']:.0f})"
+        completed = (
+            "yes" if r["completed"] else f"no (s {_f(r['s_end'], '.0f') or '-'}/{r['length']:.0f})"
+        )
         speed = (
             f"{r['sog_mean']:.2f} ({r['asked_mean']:.2f})" if r.get("sog_mean") is not None else ""
         )
