@@ -523,7 +523,7 @@ def observe(
                           speeds.at(s_near), math.nan)  # fmt: skip
                 s, y_e = math.nan, float(err.y_e)
                 if abs(y_e) > DIVERGED_M + abs(track.y_e[0]):
-                    return track, f"diverged: |y_e| {abs(y_e):.1f} m at t {t:.0f} s"
+                    return track, f"diverged: y_e {y_e:+.1f} m at t {t:.0f} s"
                 if t > limit_s:
                     return track, "time limit"
                 continue
@@ -549,7 +549,7 @@ def observe(
         if abs(y_e) < ACQUIRE_M and abs(phi_e) < math.radians(ACQUIRE_COURSE_DEG):
             acquired = True
         if abs(y_e) > (DIVERGED_M if acquired else DIVERGED_M + abs(track.y_e[0])):
-            return track, f"diverged: |y_e| {abs(y_e):.1f} m at t {t:.0f} s"
+            return track, f"diverged: y_e {y_e:+.1f} m at t {t:.0f} s"
         if s >= stop_at_s:
             return track, "reached the end"
         if math.hypot(vn, ve) >= STOPPED_M_S or t < MIN_SETTLE_S:
@@ -768,7 +768,8 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
     for r in sorted(rows, key=_order):
         head = f"| {r['mission']} | {r['env']} | {r['frame']} | {r['output']} |"
         if r.get("status") != "ok":
-            lines.append(f"{head} {r.get('status')}: {r.get('error', '')} |" + " |" * 9)
+            error = str(r.get("error", "")).replace("|", "\\|").replace("\n", " ")
+            lines.append(f"{head} {r.get('status')}: {error} |" + " |" * 9)
             continue
         w = r.get("window")
         window = f"{w['t0']:.0f}-{w['t1']:.0f} s, s {w['s0']:.0f}-{w['s1']:.0f} m" if w else "none"
@@ -781,7 +782,7 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
         truth = (
             f"{r['rms_true']:.3f} / {r['mean_true']:+.3f}" if r.get("rms_true") is not None else ""
         )
-        ended = r.get("ended", "")
+        ended = str(r.get("ended", "")).replace("|", "\\|")  # a table cell
         if r.get("capped") and ended == "time limit":
             ended = f"capped at {r['limit_s']:.0f} s"
         lines.append(
@@ -856,8 +857,9 @@ def goals(rows: Sequence[dict[str, Any]]) -> list[tuple[str, str, str, bool | No
         if mine is None or auto is None or mine.get("rms") is None or auto.get("rms") is None:
             out.append((goal, r["id"], "not run or no steady window", None))
             continue
-        out.append((goal, r["id"], f"{mine['rms']:.3f} vs AUTO {auto['rms']:.3f} m",
-                    mine["rms"] < auto["rms"]))  # fmt: skip
+        note = "" if auto["completed"] else f" (AUTO {auto.get('ended')}: not comparable)"
+        out.append((goal, r["id"], f"{mine['rms']:.3f} vs AUTO {auto['rms']:.3f} m{note}",
+                    None if note else mine["rms"] < auto["rms"]))  # fmt: skip
     return out
 
 
