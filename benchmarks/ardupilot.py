@@ -745,6 +745,10 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         "leg speed (PARAM_SET, confirmed); the uploaded mission also has a DO_CHANGE_SPEED per "
         "leg. CRUISE_SPEED/CRUISE_THROTTLE stay at rover.parm's 5 m/s at 30 % (the throttle "
         "feed-forward's calibration, not a target).",
+        "- **One run per row**, on a shared machine (the JSON has the load average at each "
+        "case's start and end): the daemon's loop is sensitive to scheduling, and reruns of a "
+        "case can differ by more than the goals; rerun one with the filters, e.g. `--mission "
+        "paper-case2-line --frame motorboat --output manual-rc --env wind`.",
         "- **Truth**: the same window's y_e from SIMSTATE (the simulator's own position, "
         "not the EKF's that the daemon and AUTO steer by).",
         "- **Duration**: time zero to completion, or to the end of the observation (a capped "
