@@ -4,8 +4,10 @@ Tasks, all owned by one ``asyncio.TaskGroup`` (an exception in any of them stops
 with the reason logged; nothing is fire-and-forget):
 
 * **link**: keeps a TCP or serial link open (reopens it when it drops);
-* **receive**: takes parsed messages off the link's queue and updates the telemetry, the
-  pending requests and the engagement state;
+* **receive**: while it runs, every parsed message is handled in the link's own callback, as
+  it is read (telemetry, pending requests, engagement state: no queue, no extra pass of the
+  event loop per message); an exception raised there is handed to this task, which raises it
+  in the TaskGroup. Messages read before it starts wait in a queue and go first, in order;
 * **tick**: the control loop on a drift-free monotonic schedule (default 50 Hz,
   :class:`usv_companion.clock.Ticker`): state machine, prediction to the control instant
   (:mod:`usv_companion.predict`), the controller, the allocation, the set-point;
@@ -44,7 +46,7 @@ from typing import Any, Protocol
 
 from ..clock import Clock, MonotonicClock, Tick, Ticker
 from ..columns import OBSERVER_COLUMNS, SHADOW_COLUMNS
-from ..controller import Controller, LawOutput, VesselState
+from ..controller import Controller, ControlStep, LawOutput, VesselState
 from ..current_observer import CurrentObserver
 from ..errors import LinkError, UsvError
 from ..guidance import make_guidance
@@ -211,6 +213,9 @@ class Daemon:
         self.csv: RunLog | None = None
         self.tlog: TlogWriter | None = None
         self._rx: asyncio.Queue[tuple[MAVMessage, float]] | None = None
+        self._direct = False  # the receive task runs: messages are handled as they are read
+        self._rx_failure: BaseException | None = None  # what handling a message raised
+        self._rx_failed: asyncio.Event | None = None
         self._tx: asyncio.Queue[tuple[MAVMessage, float | None]] | None = None
         self._stop_event: asyncio.Event | None = None
         self._tg: asyncio.TaskGroup | None = None
@@ -308,6 +313,8 @@ class Daemon:
         """Run until a signal or a failure. Returns the exit code (0, or 1 on a failure)."""
         loop = asyncio.get_running_loop()
         self._rx = asyncio.Queue(maxsize=RX_QUEUE_MAX)
+        self._rx_failed = asyncio.Event()
+        self._rx_failure = None
         self._tx = asyncio.Queue()
         self._stop_event = asyncio.Event()
         self.t_start = self.clock.now()
@@ -446,6 +453,18 @@ class Daemon:
     # ------------------------------------------------------------------ receiving
 
     def _on_message(self, msg: MAVMessage, t: float) -> None:
+        """The link's callback: handle the message now while the receive task runs, else queue
+        it for that task (see the module docstring)."""
+        if self._direct:
+            if self._rx_failure is not None:  # the service is stopping on that failure
+                return
+            try:
+                self._dispatch(msg, t)
+            except Exception as exc:  # raised in the TaskGroup by the receive task
+                assert self._rx_failed is not None
+                self._rx_failure = exc
+                self._rx_failed.set()
+            return
         assert self._rx is not None
         try:
             self._rx.put_nowait((msg, t))
@@ -453,14 +472,18 @@ class Daemon:
             self.stats.rx_dropped += 1
 
     async def _receive_task(self) -> None:
-        rx = self._rx
-        assert rx is not None
-        while True:
-            msg, t = await rx.get()
+        rx, failed = self._rx, self._rx_failed
+        assert rx is not None and failed is not None
+        while not rx.empty():  # what came before the service started, in order
+            msg, t = rx.get_nowait()
             self._dispatch(msg, t)
-            while not rx.empty():
-                msg, t = rx.get_nowait()
-                self._dispatch(msg, t)
+        self._direct = True
+        try:
+            await failed.wait()
+            assert self._rx_failure is not None
+            raise self._rx_failure
+        finally:
+            self._direct = False
 
     def _dispatch(self, msg: MAVMessage, t: float) -> None:
         if self.hooks.on_message is not None:
@@ -642,18 +665,26 @@ class Daemon:
         )
 
     def _tick(self, tick: Tick) -> None:
+        """One control tick: the state machine, then this tick's set-point, written at once;
+        what does not decide the set-point (statistics, status lines, GCS status) comes after
+        it, so that it never delays the datagram (issue 10)."""
         now = tick.start
+        counted = self.state is not State.WAITING_LINK  # its telemetry age goes in the report
         self._lateness = max(tick.lateness, self._lateness * self._lateness_decay)
-        age = self.telemetry.age(now)
-        if age is not None and self.state is not State.WAITING_LINK:
-            self.stats.telemetry_age.add(age)
         new, reason = next_state(self.state, self.conditions(now))
         if new is not self.state:
             self._transition(new, reason, now)
+        self._steer(tick)
+        age = self.telemetry.age(now)
+        if age is not None and counted:
+            self.stats.telemetry_age.add(age)
         self._status_line(now)
         if now - self._last_gcs_status_t >= GCS_STATUS_PERIOD_S - 1e-6:
             self._last_gcs_status_t = now
             self._gcs_status()
+
+    def _steer(self, tick: Tick) -> None:
+        """This tick's set-point for the state the tick is in (none while not steering)."""
         enc = self.encoder
         if enc is None:
             return
@@ -831,8 +862,9 @@ class Daemon:
             return
         self._last_s_dot = float(law.s_dot)
         path = mission.path
-        shadow_row = self._shadow_step(x, tick, path) if self.shadow is not None else ()
         if step.done and mission.end != "loop":
+            if self.shadow is not None:
+                self._shadow_step(x, tick, path)
             last = self.legs.finish(complete=True) if self.legs is not None else None
             if last is not None:
                 self._leg_ended(last)
@@ -844,9 +876,6 @@ class Daemon:
         looping = mission.end == "loop" and not path.closed
         if looping and ctl.s is not None and ctl.s >= path.length:
             ctl.s -= path.length
-        if self.legs is not None:
-            for ended in self.legs.update(now, step.s, float(law.y_e)):
-                self._leg_ended(ended)
         u_d = mission.speeds.at(step.s)
         r_d = 0.0
         if not enc.spec.knows_tau:
@@ -857,11 +886,13 @@ class Daemon:
             u_d -= self.vessel.ki_u / mission.gains.k1 * float(law.z_u)
             r_d = clamp_rate(r_ref, r_max)
             if not math.isfinite(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
+                self._after_send(x, tick, step)
                 self._fail("non-finite yaw-rate reference r_d", tick)
                 return
         boot = self.boot_ms()
         sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot, u=x.u)
         self._send_setpoint(sp, tick)
+        shadow_row = self._after_send(x, tick, step)
         if sp.tau_u is not None and sp.tau_r is not None:
             self.inputs.record(now, sp.tau_u, sp.tau_r)
             if obs and self.observer is not None:  # one Euler step, as batch's zoh mode
@@ -902,6 +933,16 @@ class Daemon:
                     *shadow_row,
                 )
             )
+
+    def _after_send(self, x: VesselState, tick: Tick, step: ControlStep) -> tuple[float, ...]:
+        """What only records a step, once its set-point is out: the --shadow law (its CSV
+        values, returned) and the leg quality (a leg's end says so in a STATUSTEXT)."""
+        assert self.mission is not None
+        row = self._shadow_step(x, tick, self.mission.path) if self.shadow is not None else ()
+        if self.legs is not None:
+            for ended in self.legs.update(tick.start, step.s, float(step.law.y_e)):
+                self._leg_ended(ended)
+        return row
 
     def _shadow_step(self, x: VesselState, tick: Tick, path: Path) -> tuple[float, ...]:
         """One step of the --shadow law on the state the main law saw: SHADOW_COLUMNS' values.

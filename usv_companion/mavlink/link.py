@@ -14,12 +14,14 @@ Connection strings are pymavlink's (``mavutil.mavlink_connection``), plus ``DEVI
                           115200 when no rate is given)
 ========================  ==================================================================
 
-Nothing blocks the event loop. Datagrams arrive through an asyncio ``DatagramProtocol``, TCP
-through an asyncio ``Protocol``; a serial port is opened non-blocking and read with
-``loop.add_reader`` on its descriptor (writes that would block are queued and finished with
-``loop.add_writer``). Received bytes go through pymavlink's parser (robust mode, so corrupt
-bytes become counted BAD_DATA instead of exceptions) and each message is handed to ``on_message``
-with its receive time.
+Nothing blocks the event loop. Datagrams arrive through an asyncio ``DatagramProtocol``; when
+one is read, the ones already waiting behind it are read too (up to ``UDP_DRAIN_MAX``), so a
+burst of telemetry costs one pass of the event loop instead of one per datagram (asyncio reads
+one datagram per pass). TCP arrives through an asyncio ``Protocol``; a serial port is opened
+non-blocking and read with ``loop.add_reader`` on its descriptor (writes that would block are
+queued and finished with ``loop.add_writer``). Received bytes go through pymavlink's parser
+(robust mode, so corrupt bytes become counted BAD_DATA instead of exceptions) and each message
+is handed to ``on_message`` with its receive time.
 
 UDP parsing keeps one parser per sender address, so bytes from a stranger can never splice into
 a frame from the vehicle; at most ``MAX_UDP_PEERS`` are kept (least recently used dropped). In
@@ -43,6 +45,7 @@ import logging
 import os
 import re
 import select
+import socket
 import termios
 import time
 import tty
@@ -64,6 +67,8 @@ MAVMessage = mavlink2.MAVLink_message
 OnMessage = Callable[[MAVMessage, float], None]
 
 MAX_UDP_PEERS = 16  # parsers kept for distinct UDP senders
+UDP_DRAIN_MAX = 64  # datagrams read in one pass of the event loop (the rest wait for the next)
+UDP_MAX_SIZE = 65536  # bytes read per datagram (a UDP datagram is at most 65507 bytes on IPv4)
 DEFAULT_BAUD = 115200  # when a serial device is given without a rate
 TX_BUFFER_MAX = 16384  # bytes queued on a stream; beyond it the oldest queued messages go
 SHUTDOWN_DRAIN_S = 0.5  # longest close() waits for a serial port to take the queued bytes (s)
@@ -166,7 +171,7 @@ class Link:
     endpoint : where to connect (see :func:`parse_endpoint`).
     source_system, source_component : our MAVLink identity (sysid, compid).
     on_message : called in the event loop for every parsed message, with its receive time.
-        It must not block; the daemon puts the message on a queue.
+        It must not block (the daemon handles the message in it, see :mod:`..daemon.service`).
     clock : receive times come from it.
     """
 
@@ -196,6 +201,7 @@ class Link:
         self._udp_parsers: OrderedDict[Any, Any] = OrderedDict()
         self._stream_parser: Any = None
         self._udp: asyncio.DatagramTransport | None = None
+        self._udp_sock: socket.socket | None = None  # the transport's socket (drained on reads)
         self._tcp: asyncio.Transport | None = None
         self._tcp_server: asyncio.Server | None = None
         self._serial_fd: int | None = None
@@ -220,17 +226,15 @@ class Link:
         ep = self.endpoint
         loop = asyncio.get_running_loop()
         try:
-            if ep.kind == "udpin":
+            if ep.kind in ("udpin", "udpout"):
+                sock = await self._udp_socket()
                 transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(self), local_addr=(ep.host, ep.port)
+                    lambda: _UdpProtocol(self), sock=sock
                 )
                 self._udp = transport
-            elif ep.kind == "udpout":
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(self), remote_addr=(ep.host, ep.port)
-                )
-                self._udp = transport
-                self.destination = None  # connected socket: sendto without an address
+                self._udp_sock = sock
+                if ep.kind == "udpout":
+                    self.destination = None  # connected socket: sendto without an address
             elif ep.kind == "tcp":
                 await self._open_tcp()
             elif ep.kind == "tcpin":
@@ -248,6 +252,33 @@ class Link:
         if self._udp is not None:
             self.local_address = self._udp.get_extra_info("sockname")[:2]
         log.info("link open: %s (local %s)", ep, self._describe_local())
+
+    async def _udp_socket(self) -> socket.socket:
+        """A non-blocking UDP socket bound to the endpoint (udpin) or connected to it (udpout).
+
+        Made here, as asyncio's ``create_datagram_endpoint`` makes it from ``local_addr`` or
+        ``remote_addr`` (the first address ``getaddrinfo`` gives that works), so that the link
+        holds the socket it drains (:meth:`_drain_udp`).
+        """
+        ep = self.endpoint
+        infos = await asyncio.get_running_loop().getaddrinfo(
+            ep.host, ep.port, type=socket.SOCK_DGRAM
+        )
+        error: OSError = OSError(f"no address for {ep.host}:{ep.port}")
+        for family, kind, proto, _, addr in infos:
+            sock = socket.socket(family, kind, proto)
+            try:
+                sock.setblocking(False)
+                if ep.kind == "udpin":
+                    sock.bind(addr)
+                else:
+                    sock.connect(addr)
+            except OSError as exc:
+                sock.close()
+                error = exc
+                continue
+            return sock
+        raise error
 
     def _describe_local(self) -> str:
         if self.local_address is None:
@@ -341,6 +372,7 @@ class Link:
         if self._udp is not None:
             self._udp.close()
             self._udp = None
+            self._udp_sock = None
         if self._tcp is not None:
             self._tcp.close()
             self._tcp = None
@@ -439,6 +471,22 @@ class Link:
             parser.buf = bytearray()
             parser.buf_index = 0
             parser.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+    def _drain_udp(self) -> None:
+        """Read the datagrams already waiting behind the one just handled (see the module
+        docstring), at most ``UDP_DRAIN_MAX``, each stamped when it is read."""
+        for _ in range(UDP_DRAIN_MAX):
+            sock = self._udp_sock
+            if sock is None:  # closed while handling the last one
+                return
+            try:
+                data, addr = sock.recvfrom(UDP_MAX_SIZE)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # as the transport's error_received: count, keep going
+                self.stats["udp errors"] += 1
+                return
+            self._on_udp(data, addr)
 
     def _learn_peer(self, msg: MAVMessage, addr: Any) -> None:
         if self.endpoint.kind != "udpin":
@@ -666,6 +714,7 @@ class _UdpProtocol(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr: Any) -> None:
         self.link._on_udp(data, addr)
+        self.link._drain_udp()
 
     def error_received(self, exc: Exception) -> None:
         # ECONNREFUSED on a connected socket when nobody listens yet: count, keep going.
