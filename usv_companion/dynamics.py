@@ -169,6 +169,13 @@ class Plant:
         """
         n = max(1, math.ceil(duration / self.dt - 1e-9))
         h = duration / n
+        if (
+            self.disturbance is None
+            and type(tau_u) is float
+            and type(tau_r) is float
+            and all(type(c) is float for c in state)
+        ):
+            return self._step_floats(state, tau_u, tau_r, n, h)
 
         def f(t: float, st: tuple[Any, ...]) -> tuple[Any, ...]:
             return self.derivatives(t, st, tau_u, tau_r)  # type: ignore[arg-type]
@@ -176,16 +183,91 @@ class Plant:
         for _ in range(n):
             lh = self.rate_bound(state) * h
             if lh > RK4_STABLE_LH and math.isfinite(lh):
-                k = min(MAX_SUBSTEPS, math.ceil(lh / RK4_STABLE_LH))
-                hk = h / k
-                t_end = self.t + h
-                for _ in range(k):
-                    state = rk4_step(f, self.t, state, hk)  # type: ignore[assignment]
-                    self.t += hk
-                self.t = t_end
+                state = self._substeps(state, tau_u, tau_r, h, lh)
                 continue
             state = rk4_step(f, self.t, state, h)  # type: ignore[assignment]
             self.t += h
+        return state
+
+    def _step_floats(self, state: State, tau_u: float, tau_r: float, n: int, h: float) -> State:
+        """:meth:`step` for one boat on floats with no disturbance: the same arithmetic as
+        :func:`rk4_step` on :meth:`derivatives` (same operations, same order, so the same bits),
+        without the generic tuple machinery; about 3x faster (the daemon's prediction, the
+        SITL and ``simulate`` run it at every step)."""
+        m11, m22, m33, d11, d22, d33 = self._hull
+        vn, ve = self.current_ned
+        m12 = m11 - m22
+        x, y, psi, u, v, r = state
+        stable = RK4_STABLE_LH
+        for _ in range(n):
+            au, av, ar = abs(u), abs(v), abs(r)
+            lh = (
+                max(
+                    d11 / m11 + m22 * (ar + av) / m11,
+                    d22 / m22 + m11 * (ar + au) / m22,
+                    d33 / m33 + abs(m12) * (au + av) / m33,
+                )
+                * h
+            )
+            if lh > stable and math.isfinite(lh):  # the stiff case: the generic sub-steps
+                x, y, psi, u, v, r = self._substeps((x, y, psi, u, v, r), tau_u, tau_r, h, lh)
+                continue
+            hh = 0.5 * h
+            # k1 .. k4 of rk4_step, each the six rates of derivatives() (X = Y = N = 0)
+            c, sn = math.cos(psi), math.sin(psi)
+            a1 = u * c - v * sn + vn
+            b1 = u * sn + v * c + ve
+            p1 = r
+            u1 = (m22 * v * r - d11 * u + tau_u + 0.0) / m11
+            v1 = (-m11 * u * r - d22 * v + 0.0) / m22
+            r1 = (m12 * u * v - d33 * r + tau_r + 0.0) / m33
+            ps, us, vs, rs = psi + hh * p1, u + hh * u1, v + hh * v1, r + hh * r1
+            c, sn = math.cos(ps), math.sin(ps)
+            a2 = us * c - vs * sn + vn
+            b2 = us * sn + vs * c + ve
+            p2 = rs
+            u2 = (m22 * vs * rs - d11 * us + tau_u + 0.0) / m11
+            v2 = (-m11 * us * rs - d22 * vs + 0.0) / m22
+            r2 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
+            ps, us, vs, rs = psi + hh * p2, u + hh * u2, v + hh * v2, r + hh * r2
+            c, sn = math.cos(ps), math.sin(ps)
+            a3 = us * c - vs * sn + vn
+            b3 = us * sn + vs * c + ve
+            p3 = rs
+            u3 = (m22 * vs * rs - d11 * us + tau_u + 0.0) / m11
+            v3 = (-m11 * us * rs - d22 * vs + 0.0) / m22
+            r3 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
+            ps, us, vs, rs = psi + h * p3, u + h * u3, v + h * v3, r + h * r3
+            c, sn = math.cos(ps), math.sin(ps)
+            a4 = us * c - vs * sn + vn
+            b4 = us * sn + vs * c + ve
+            p4 = rs
+            u4 = (m22 * vs * rs - d11 * us + tau_u + 0.0) / m11
+            v4 = (-m11 * us * rs - d22 * vs + 0.0) / m22
+            r4 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
+            w = h / 6.0
+            x = x + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            y = y + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            psi = psi + w * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            u = u + w * (u1 + 2.0 * u2 + 2.0 * u3 + u4)
+            v = v + w * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
+            r = r + w * (r1 + 2.0 * r2 + 2.0 * r3 + r4)
+            self.t += h
+        return (x, y, psi, u, v, r)
+
+    def _substeps(self, state: State, tau_u: float, tau_r: float, h: float, lh: float) -> State:
+        """One internal step of ``h`` split into k RK4 sub-steps (see :meth:`step`)."""
+
+        def f(t: float, st: tuple[Any, ...]) -> tuple[Any, ...]:
+            return self.derivatives(t, st, tau_u, tau_r)  # type: ignore[arg-type]
+
+        k = min(MAX_SUBSTEPS, math.ceil(lh / RK4_STABLE_LH))
+        hk = h / k
+        t_end = self.t + h
+        for _ in range(k):
+            state = rk4_step(f, self.t, state, hk)  # type: ignore[assignment]
+            self.t += hk
+        self.t = t_end
         return state
 
     def state_from_ground(self, x: Any, y: Any, psi: Any, u: Any, v: Any, r: Any) -> State:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import dataclasses
+import gc
 import logging
 import logging.handlers
 import os
@@ -312,6 +313,11 @@ def run(args: argparse.Namespace) -> int:
     listener = setup_logging(settings.verbose)
     hooks, closers = build_hooks(settings)
     daemon = Daemon(settings, mission, vessel, hooks=hooks)
+    # Everything made so far (modules, the mission, the path, the daemon) lives for the whole
+    # run: take it out of the cyclic collector's generations, so its collections only walk what
+    # the service makes while it runs (less CPU per tick; benchmarks/bench_daemon.py).
+    gc.collect()
+    gc.freeze()
     try:
         with asyncio.Runner(loop_factory=precise_event_loop) as runner:
             code = runner.run(daemon.run())

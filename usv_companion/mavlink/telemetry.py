@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 from ..controller import VesselState
 from ..errors import MissionError
@@ -100,9 +100,12 @@ NOT_A_VEHICLE = frozenset(
 TELEMETRY_TYPES = frozenset({"ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"})
 
 
-@dataclass(frozen=True)
-class VehicleState:
-    """The boat's state from telemetry, at one instant of our clock."""
+class VehicleState(NamedTuple):
+    """The boat's state from telemetry, at one instant of our clock.
+
+    This record and the per-sample ones below are NamedTuples: one or more are made for every
+    message received, and a NamedTuple is the cheapest immutable record in CPython.
+    """
 
     state: VesselState  # x, y, psi in local NED; u, v, r over ground in the body frame
     t: float  # sample instant on our monotonic clock (s)
@@ -255,8 +258,7 @@ class _TimeBase:
         return min(t_rx, self.clock.to_local(boot_ms))
 
 
-@dataclass(frozen=True)
-class Placement:
+class Placement(NamedTuple):
     """What :meth:`VehicleClock.place` decided about one sample."""
 
     t: float | None  # the sample's instant on our clock (s); None: rejected
@@ -264,8 +266,7 @@ class Placement:
     event: str | None = None  # "reboot", "re-based" or "restored" when the time base changed
 
 
-@dataclass(frozen=True)
-class _Candidate:
+class _Candidate(NamedTuple):
     mtype: str
     boot_ms: int
     t_rx: float
@@ -415,16 +416,14 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-@dataclass(frozen=True)
-class _Attitude:
+class _Attitude(NamedTuple):
     t: float
     boot_ms: int
     psi: float
     r: float
 
 
-@dataclass(frozen=True)
-class _Position:
+class _Position(NamedTuple):
     t: float
     boot_ms: int
     x: float
@@ -433,8 +432,7 @@ class _Position:
     ve: float
 
 
-@dataclass(frozen=True)
-class _Velocity:
+class _Velocity(NamedTuple):
     t: float
     boot_ms: int
     vn: float

@@ -20,6 +20,7 @@ great-circle (geodesic) one, :func:`great_circle_m`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -31,6 +32,8 @@ import pymap3d.vincenty
 from ..errors import MissionError
 
 MAX_LOCAL_M = 200_000.0  # the tangent plane is not used beyond 200 km of its origin
+WGS84_A = 6378137.0  # semi-major axis (m), pymap3d's "wgs84"
+WGS84_B = 6356752.31424518  # semi-minor axis (m), idem
 
 ArrayLike = Any  # float or numpy array
 
@@ -49,11 +52,46 @@ class LocalFrame:
             raise MissionError(f"origin longitude {self.lon0_deg} is out of range [-180, 180]")
 
     def to_local(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
-        """(x north, y east) in metres of surface points given in degrees."""
+        """(x north, y east) in metres of surface points given in degrees.
+
+        One point given as floats (every GLOBAL_POSITION_INT) takes :meth:`_to_local_scalar`,
+        pymap3d's own arithmetic in ``math`` with the origin's terms computed once; arrays go
+        through pymap3d.
+        """
+        if type(lat_deg) is float and type(lon_deg) is float:
+            return self._to_local_scalar(lat_deg, lon_deg)
         n, e, _ = pymap3d.geodetic2ned(
             lat_deg, lon_deg, 0.0, self.lat0_deg, self.lon0_deg, 0.0, deg=True
         )
         return _out(n), _out(e)
+
+    def _to_local_scalar(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """pymap3d ``geodetic2ned(lat, lon, 0, lat0, lon0, 0)`` for one point, in ``math``.
+
+        The same operations in the same order (geodetic2ecef of both points, their difference
+        turned by uvw2enu), so the result is pymap3d's to the last bits of float rounding
+        (numpy's and the C library's sin/cos may differ by an ulp); about 6x faster.
+        """
+        x0, y0, z0, sin_lat0, cos_lat0, sin_lon0, cos_lon0 = self._origin_terms
+        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+        x, y, z = _geodetic2ecef(lat, lon)
+        u, v, w = x - x0, y - y0, z - z0
+        t = cos_lon0 * u + sin_lon0 * v
+        east = -sin_lon0 * u + cos_lon0 * v
+        north = -sin_lat0 * t + cos_lat0 * w
+        return north, east
+
+    @functools.cached_property
+    def _origin_terms(self) -> tuple[float, float, float, float, float, float, float]:
+        """The origin's ECEF point and the sines and cosines of its latitude and longitude."""
+        lat0, lon0 = math.radians(self.lat0_deg), math.radians(self.lon0_deg)
+        return (
+            *_geodetic2ecef(lat0, lon0),
+            math.sin(lat0),
+            math.cos(lat0),
+            math.sin(lon0),
+            math.cos(lon0),
+        )
 
     def to_global(self, x: ArrayLike, y: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
         """(lat, lon) in degrees of the surface points at local (x north, y east) metres."""
@@ -67,6 +105,17 @@ class LocalFrame:
             down = down + np.asarray(h)
         lon = (np.asarray(lon) + 180.0) % 360.0 - 180.0
         return _out(lat), _out(lon)
+
+
+def _geodetic2ecef(lat: float, lon: float) -> tuple[float, float, float]:
+    """pymap3d's ``geodetic2ecef`` on WGS-84 at height 0, radians in, in ``math``."""
+    cos_lat, sin_lat = math.cos(lat), math.sin(lat)
+    n = WGS84_A**2 / math.hypot(WGS84_A * cos_lat, WGS84_B * sin_lat)
+    return (
+        (n + 0.0) * cos_lat * math.cos(lon),
+        (n + 0.0) * cos_lat * math.sin(lon),
+        (n * (WGS84_B / WGS84_A) ** 2 + 0.0) * sin_lat,
+    )
 
 
 def great_circle_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: float) -> float:
