@@ -63,7 +63,7 @@ This module is pure: no I/O, no pymavlink.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from .vessel import RUDDER_U_FLOOR_M_S, VesselModel
 
@@ -82,8 +82,7 @@ PILOT_STEER_DIR_REVERSED_WHEN_REVERSING = 2
 PILOT_STEER_DIR_UNCHANGED_WHEN_REVERSING = 3
 
 
-@dataclass(frozen=True)
-class Normalised:
+class Normalised(NamedTuple):
     """Throttle and steering in [-1, 1], as Rover's motors library sees them (x100 and x4500)."""
 
     throttle: float
@@ -91,24 +90,21 @@ class Normalised:
     saturated: bool = False  # True when (A1) had to clip
 
 
-@dataclass(frozen=True)
-class RcPwm:
+class RcPwm(NamedTuple):
     """The two RC channels that carry a normalised command, in microseconds."""
 
     steering_pwm: int  # ch1
     throttle_pwm: int  # ch3
 
 
-@dataclass(frozen=True)
-class SkidOutputs:
+class SkidOutputs(NamedTuple):
     """Left and right motor outputs of the skid mixer in [-1, 1] (after asymmetry correction)."""
 
     left: float
     right: float
 
 
-@dataclass(frozen=True)
-class Tau:
+class Tau(NamedTuple):
     """Surge force (N) and yaw moment (N m) in the body frame."""
 
     tau_u: float

@@ -554,13 +554,13 @@ class Link:
         """pymavlink's MAVLink object writes packed frames here (it is our ``file``)."""
         self.last_send_ok = False
         if self._udp is not None:
+            dest = None
             if self.endpoint.kind == "udpin":
-                if self.destination is None:
+                dest = self.destination
+                if dest is None:
                     self.stats["tx no peer"] += 1
                     return
-                self._udp.sendto(buf, self.destination)
-            else:
-                self._udp.sendto(buf)
+            self._udp_write(self._udp, buf, dest)
         elif self._tcp is not None:
             if self._tcp.get_write_buffer_size() > TX_BUFFER_MAX:
                 self.stats["tx dropped"] += 1
@@ -578,6 +578,23 @@ class Link:
         self.stats["tx bytes"] += len(buf)
         if self.recorder is not None:
             self.recorder(bytes(buf))
+
+    def _udp_write(self, transport: asyncio.DatagramTransport, buf: bytes, dest: Any) -> None:
+        """One datagram: straight to the socket when the transport has nothing queued (what
+        the transport's own ``sendto`` does first, without its checks), else through it."""
+        sock = self._udp_sock
+        if sock is None or transport.get_write_buffer_size():
+            transport.sendto(buf, dest)
+            return
+        try:
+            if dest is None:
+                sock.send(buf)  # udpout: the socket is connected
+            else:
+                sock.sendto(buf, dest)
+        except (BlockingIOError, InterruptedError):
+            transport.sendto(buf, dest)  # the transport queues it and writes it when it can
+        except OSError:  # as the transport's error_received: count, keep going
+            self.stats["udp errors"] += 1
 
     def _tx_clear(self) -> None:
         self._tx_frames.clear()

@@ -31,6 +31,7 @@ ArduPilot's rules, cited where they are used:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from .. import allocation
 from ..vessel import VesselModel
@@ -93,8 +94,7 @@ def mode_name(custom_mode: int) -> str:
     return ROVER_MODE_NAMES.get(custom_mode, f"mode {custom_mode}")
 
 
-@dataclass(frozen=True)
-class Setpoint:
+class Setpoint(NamedTuple):
     """A message to send and the thrust it will produce (None when the autopilot decides)."""
 
     msg: MAVMessage
