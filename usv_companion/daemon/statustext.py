@@ -81,6 +81,8 @@ class StatusTextJoiner:
 
     def flush(self, now: float | None = None) -> list[StatusText]:
         """Emit unfinished messages whose last chunk is older than ``stale_s`` (all: now None)."""
+        if not self._partial:  # the usual case, at every tick
+            return []
         keys = [
             k for k, p in self._partial.items() if now is None or now - p.t_last >= self.stale_s
         ]

@@ -460,7 +460,8 @@ class Link:
             self._udp_parsers.move_to_end(addr)
         rec = self.recorder
         for msg in self._parse(parser, data):
-            if msg.get_type() not in ("BAD_DATA",) and not msg.get_type().startswith("UNKNOWN"):
+            mtype = msg.get_type()
+            if mtype != "BAD_DATA" and not mtype.startswith("UNKNOWN"):
                 self._learn_peer(msg, addr)
             if rec is not None:
                 self._record_rx(rec, msg)

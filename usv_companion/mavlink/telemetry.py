@@ -595,14 +595,13 @@ class Telemetry:
             return self._heartbeat(msg, t_received)
         if mtype == "HOME_POSITION":
             return self._home(msg)
-        if mtype not in TELEMETRY_TYPES:
-            return None
-        handler = {
-            "ATTITUDE": self._attitude,
-            "GLOBAL_POSITION_INT": self._global_position,
-            "LOCAL_POSITION_NED": self._local_velocity,
-        }[mtype]
-        return handler(msg, int(msg.time_boot_ms), t_received)
+        if mtype == "ATTITUDE":
+            return self._attitude(msg, int(msg.time_boot_ms), t_received)
+        if mtype == "GLOBAL_POSITION_INT":
+            return self._global_position(msg, int(msg.time_boot_ms), t_received)
+        if mtype == "LOCAL_POSITION_NED":
+            return self._local_velocity(msg, int(msg.time_boot_ms), t_received)
+        return None
 
     def _place(self, mtype: str, boot_ms: int, t_received: float) -> tuple[float | None, bool]:
         """The sample's instant (None: rejected) and whether a reboot was detected with it."""
