@@ -163,16 +163,8 @@ def drift_angle(
     beta = ops.where(moving, ops.atan2(v, u), zero)
     # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial
     w = 1.0 if ops is ScalarOps and U >= U_COURSE else course_weight(U, ops)
-    return DriftAngle(
-        beta=beta,
-        v_dot=v_dot,
-        U=U,
-        U_dot=U_dot,
-        beta_s=w * beta,
-        beta_s_dot=w * beta_dot,
-        A=w * A_b,
-        B=w * B_b,
-    )
+    # positional (beta, v_dot, U, U_dot, beta_s, beta_s_dot, A, B): cheaper than keywords
+    return DriftAngle(beta, v_dot, U, U_dot, w * beta, w * beta_dot, w * A_b, w * B_b)
 
 
 def yaw_law(

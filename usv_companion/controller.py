@@ -235,26 +235,27 @@ def control_law(
             _integrator_rate(theta1, tau_u_cmd - tau_u, z_u, vessel.z_u_max_m, ops),
             _integrator_rate(theta2, tau_r_cmd - tau_r, z_r, vessel.z_r_max_rad_s, ops),
         )
+    # positional, in LawOutput's field order: a keyword call costs twice as much (issue 10)
     return LawOutput(
-        tau_u=tau_u,
-        tau_r=tau_r,
-        tau_u_cmd=tau_u_cmd,
-        tau_r_cmd=tau_r_cmd,
-        s_dot=s_dot,
-        x_e=x_e,
-        y_e=y_e,
-        phi_e=phi_e,
-        phi_los=phi_los,
-        theta1=theta1,
-        theta2=theta2,
-        theta3=theta3,
-        beta=drift.beta,
-        U=U,
-        r_dot_cmd=r_dot_cmd,
-        z_dot=z_dot,
-        phi_los_dot=phi_los_dot,
-        z_u=z_u,
-        z_r=z_r,
+        tau_u,
+        tau_r,
+        tau_u_cmd,
+        tau_r_cmd,
+        s_dot,
+        x_e,
+        y_e,
+        phi_e,
+        phi_los,
+        theta1,
+        theta2,
+        theta3,
+        drift.beta,  # beta
+        U,
+        r_dot_cmd,
+        z_dot,
+        phi_los_dot,
+        z_u,
+        z_r,
     )
 
 
@@ -327,7 +328,7 @@ class Controller:
             if self.s is None:
                 self.s = self.path.project(state.x, state.y)
             s = self.s
-        ref = Reference(self.speed_at(s), current=self.current, z=self.z)
+        ref = Reference(self.speed_at(s), 0.0, 0.0, self.current, self.z)  # u_d, its rates 0
         return control_law(self.setup, state, self.path.eval(s), ref)
 
     def step(self, state: VesselState, dt: float) -> ControlStep:
@@ -339,4 +340,4 @@ class Controller:
         self.s = s + law.s_dot * dt
         if law.z_dot:
             self.z = tuple(zi + dzi * dt for zi, dzi in zip(self.z, law.z_dot, strict=True))
-        return ControlStep(s=s, law=law, done=done)
+        return ControlStep(s, law, done)
