@@ -141,7 +141,7 @@ def normalise(vessel: VesselModel, tau_u: float, tau_r: float, u: float = 0.0) -
         thr = tau_u / vessel.full_scale_tau_u
         steer = tau_r / vessel.full_scale_tau_r
     thr_c, steer_c = clip(thr), clip(steer)
-    return Normalised(thr_c, steer_c, saturated=(thr_c != thr or steer_c != steer))
+    return Normalised(thr_c, steer_c, thr_c != thr or steer_c != steer)  # saturated
 
 
 def thrust_asymmetry(vessel: VesselModel) -> float:
