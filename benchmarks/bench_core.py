@@ -1,16 +1,20 @@
-"""Benchmarks of the pure core (issue 2). Prints figures; asserts nothing.
+"""Benchmarks of the pure core (issues 2 and 10). Prints figures; asserts nothing.
 
 1. Control step: the median time of one full control step (errors, guidance, laws,
    saturation) against the median cost, in the same run, of pymavlink decoding one ATTITUDE
-   plus one GLOBAL_POSITION_INT and encoding one RC_CHANNELS_OVERRIDE. Goal: ratio <= 1.0.
+   plus one GLOBAL_POSITION_INT and encoding one RC_CHANNELS_OVERRIDE. Goal: ratio <= 0.5.
 2. Simulation speed: simulated seconds per wall second for paper Case 1 at the default
-   settings (zoh, 50 Hz control, 100 Hz RK4). Goal: >= 200x real time.
+   settings (zoh, 50 Hz control, 100 Hz RK4). Goal: >= 500x real time.
 
-Run: .venv/bin/python benchmarks/bench_core.py
+On a shared machine, ``--repeats N`` runs both N times and prints the medians as well (the ratio
+is taken within each round, so both of its terms see the same load).
+
+Run: .venv/bin/python benchmarks/bench_core.py [--repeats 3]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import statistics
 import sys
@@ -81,15 +85,28 @@ def bench_simulation() -> float:
 
 
 def main() -> None:
-    step, msgs = bench_control_step()
-    print(f"control step, median:                            {step * 1e6:8.1f} us")
-    print("pymavlink decode ATTITUDE + GLOBAL_POSITION_INT")
-    print(f"  + encode RC_CHANNELS_OVERRIDE, median:         {msgs * 1e6:8.1f} us")
-    print(f"ratio control / messages:                        {step / msgs:8.2f}  (goal <= 1.0)")
-    speed = bench_simulation()
-    print(
-        f"simulation speed, Case 1, zoh 50 Hz, RK4 100 Hz: {speed:8.0f} x real time (goal >= 200)"
-    )
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=1, help="rounds; medians printed when > 1")
+    args = ap.parse_args()
+    ratios, speeds = [], []
+    for _ in range(max(1, args.repeats)):
+        step, msgs = bench_control_step()
+        print(f"control step, median:                            {step * 1e6:8.1f} us")
+        print("pymavlink decode ATTITUDE + GLOBAL_POSITION_INT")
+        print(f"  + encode RC_CHANNELS_OVERRIDE, median:         {msgs * 1e6:8.1f} us")
+        print(f"ratio control / messages:                        {step / msgs:8.2f}  (goal <= 0.5)")
+        speed = bench_simulation()
+        print(
+            f"simulation speed, Case 1, zoh 50 Hz, RK4 100 Hz: {speed:8.0f} x real time "
+            "(goal >= 500)"
+        )
+        ratios.append(step / msgs)
+        speeds.append(speed)
+    if len(ratios) > 1:
+        print(
+            f"medians over {len(ratios)} rounds: ratio {statistics.median(ratios):.2f}, "
+            f"simulation {statistics.median(speeds):.0f} x real time"
+        )
 
 
 if __name__ == "__main__":
