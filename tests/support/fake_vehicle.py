@@ -126,6 +126,10 @@ class MemoryLink:
             self._loop.call_soon(self.vehicle.receive, data)
         return True
 
+    def send_all(self, msgs: list[MAVMessage]) -> bool:
+        """As :meth:`Link.send_all`, in order; here each frame is its own delivery."""
+        return all([self.send(m) for m in msgs])
+
     # from the vehicle
     def deliver(self, data: bytes) -> None:
         if self._closed.is_set():

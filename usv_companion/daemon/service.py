@@ -12,7 +12,8 @@ with the reason logged; nothing is fire-and-forget):
   :class:`usv_companion.clock.Ticker`): state machine, prediction to the control instant
   (:mod:`usv_companion.predict`), the controller, the allocation, the set-point;
 * **send**: writes queued messages (heartbeats, commands, STATUSTEXT) to the link; the tick
-  writes its own set-point at once when nothing is queued ahead of it (writes never block);
+  writes its own set-point at once when nothing is queued ahead of it (writes never block), and
+  after it its status values (NAMED_VALUE_FLOAT), in one datagram on UDP;
 * **heartbeat**: HEARTBEAT at 1 Hz as MAV_TYPE_ONBOARD_CONTROLLER from
   MAV_COMP_ID_ONBOARD_COMPUTER, with the configured sysid;
 * **session**: start-up with the vehicle (origin, MAV_GCS_SYSID, stream rates), the rates
@@ -282,7 +283,7 @@ class Daemon:
         if self._tx is not None:
             self._tx.put_nowait((msg, tick_start))
 
-    def _send_from_tick(self, msg: MAVMessage, tick_start: float, measure: bool = True) -> None:
+    def _send_from_tick(self, msg: MAVMessage, tick_start: float) -> None:
         """Write a message the tick produced: at once when nothing is queued ahead of it.
 
         The link's writes never block (UDP sendto, or a bounded buffer on streams), so the tick
@@ -291,10 +292,21 @@ class Daemon:
         """
         tx, link = self._tx, self.link
         if tx is None or link is None or not tx.empty():
-            self.queue_message(msg, tick_start if measure else None)
+            self.queue_message(msg, tick_start)
             return
-        if link.send(msg) and measure and link.last_send_time is not None:
+        if link.send(msg) and link.last_send_time is not None:
             self.stats.send_latency.add(link.last_send_time - tick_start)
+
+    def _send_all_from_tick(self, msgs: list[MAVMessage]) -> None:
+        """Write what the tick made after its set-point (status values) at once, in one
+        datagram on UDP (:meth:`Link.send_all`), when nothing is queued ahead of it; else
+        queue it, in order."""
+        tx, link = self._tx, self.link
+        if tx is None or link is None or not tx.empty():
+            for msg in msgs:
+                self.queue_message(msg)
+            return
+        link.send_all(msgs)
 
     def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT to the vehicle (ArduPilot forwards it to the ground station)."""
@@ -715,10 +727,12 @@ class Daemon:
         if self.observer is not None and self.observer_state:
             values += [("cur_n", self.observer_state[2]), ("cur_e", self.observer_state[3])]
         boot = self.boot_ms()
-        for name, value in values:
-            self.queue_message(
+        self._send_all_from_tick(
+            [
                 mavlink2.MAVLink_named_value_float_message(boot, name.encode("ascii"), value)
-            )
+                for name, value in values
+            ]
+        )
 
     def _leg_ended(self, summary: LegSummary) -> None:
         log.info(
@@ -901,11 +915,12 @@ class Daemon:
                 self.observer_state = tuple(o + d * dt for o, d in zip(obs, rates, strict=True))
         if now - self._last_status_t >= self._status_period - 1e-6:
             self._last_status_t = now
-            for name, value in (("xte", law.y_e), ("ate", law.x_e), ("hdg_e", law.phi_e)):
-                nvf = mavlink2.MAVLink_named_value_float_message(
-                    boot, name.encode("ascii"), float(value)
-                )
-                self._send_from_tick(nvf, now, measure=False)
+            self._send_all_from_tick(
+                [
+                    mavlink2.MAVLink_named_value_float_message(boot, name, float(value))
+                    for name, value in ((b"xte", law.y_e), (b"ate", law.x_e), (b"hdg_e", law.phi_e))
+                ]
+            )
         if self.csv is not None:
             t0 = self.t_engaged if self.t_engaged is not None else now
             self.csv.write(

@@ -208,6 +208,7 @@ class Link:
         # Serial TX queue: whole packed frames, oldest first. The head may be partly written
         # (``_tx_head_sent`` bytes of it are already out); the rest are untouched frames, so
         # dropping from them never cuts a frame in two on the wire.
+        self._collect: list[bytes] | None = None  # frames gathered by send_all
         self._tx_frames: deque[bytes] = deque()
         self._tx_head_sent = 0
         self._tx_queued = 0  # bytes in _tx_frames not yet written
@@ -553,6 +554,13 @@ class Link:
 
     def write(self, buf: bytes) -> None:
         """pymavlink's MAVLink object writes packed frames here (it is our ``file``)."""
+        if self._collect is not None:  # send_all gathers the frames for one datagram
+            self._collect.append(bytes(buf))
+            return
+        self._write_frames(buf, None)
+
+    def _write_frames(self, buf: bytes, frames: list[bytes] | None) -> None:
+        """Write ``buf``: one frame, or the ``frames`` of a send_all joined (each recorded)."""
         self.last_send_ok = False
         if self._udp is not None:
             dest = None
@@ -578,7 +586,8 @@ class Link:
         self.last_send_time = self.clock.now()
         self.stats["tx bytes"] += len(buf)
         if self.recorder is not None:
-            self.recorder(bytes(buf))
+            for frame in frames or (buf,):
+                self.recorder(bytes(frame))
 
     def _udp_write(self, transport: asyncio.DatagramTransport, buf: bytes, dest: Any) -> None:
         """One datagram: straight to the socket when the transport has nothing queued (what
@@ -710,6 +719,39 @@ class Link:
         Returns True when the bytes were handed to the operating system (or queued on a
         stream); False when there is nowhere to send them yet.
         """
+        if not self._mav_send(msg):
+            return False
+        if self.last_send_ok:
+            self.stats["tx messages"] += 1
+        return self.last_send_ok
+
+    def send_all(self, msgs: list[MAVMessage]) -> bool:
+        """Send ``msgs`` in order; over UDP in one datagram: one system call for all of them.
+
+        Each frame keeps its own sequence number and signature and goes to the recorder on
+        its own; the vehicle parses the frames of a datagram one after the other (ArduPilot
+        reads a link's bytes through ``mavlink_parse_char``, ``GCS_MAVLINK::update_receive``
+        in ``libraries/GCS_MAVLink/GCS_Common.cpp``; pymavlink's ``parse_buffer`` likewise).
+        TCP and serial links write them one by one, as :meth:`send`. True when every message
+        was written.
+        """
+        if self._udp is None or len(msgs) < 2:
+            return all([self.send(m) for m in msgs])
+        frames: list[bytes] = []
+        self._collect = frames
+        try:
+            packed = sum(1 for m in msgs if self._mav_send(m))
+        finally:
+            self._collect = None
+        if not frames:
+            return False
+        self._write_frames(b"".join(frames), frames)
+        if self.last_send_ok:
+            self.stats["tx messages"] += len(frames)
+        return self.last_send_ok and packed == len(msgs)
+
+    def _mav_send(self, msg: MAVMessage) -> bool:
+        """pymavlink packs and writes ``msg``; False (counted, logged) when it cannot."""
         try:
             self.mav.send(msg)
         except (OSError, ValueError, TypeError, mavlink2.MAVError) as exc:
@@ -721,9 +763,7 @@ class Link:
             self.stats["tx errors"] += 1
             log.warning("cannot pack %s: %s", msg.get_type(), exc)
             return False
-        if self.last_send_ok:
-            self.stats["tx messages"] += 1
-        return self.last_send_ok
+        return True
 
 
 class _UdpProtocol(asyncio.DatagramProtocol):

@@ -1,5 +1,6 @@
-"""The receive path of issue 10: a burst of datagrams is read in one pass of the event loop, and
-a message is handled in the link's callback, whose failures still stop the service."""
+"""The link's fast paths of issue 10: a burst of datagrams is read in one pass of the event loop;
+a message is handled in the link's callback, whose failures still stop the service; several
+messages go out in one datagram, each frame its own."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 from tests.support.companion import CASE2
 from tests.support.fake_rig import FakeRig, run_fake
 from tests.support.net import LOOPBACK
-from tests.test_daemon_link import TIMEOUT, Inbox, frame, ping
+from tests.test_daemon_link import TIMEOUT, Inbox, decode, frame, ping, recv_from
 from usv_companion.mavlink.link import UDP_DRAIN_MAX, Link, MAVMessage, parse_endpoint
 
 
@@ -74,3 +75,36 @@ def test_a_failure_in_a_message_handler_stops_the_service_with_its_reason() -> N
     assert rig.task.result() == 1
     assert rig.daemon.stop_reason.startswith("failure: RuntimeError: hook failed on ")
     assert len(handled_after) == 1
+
+
+@pytest.mark.loopback
+def test_send_all_writes_one_datagram_of_whole_frames_each_recorded() -> None:
+    """send_all over UDP: one datagram holding every frame in order, with consecutive sequence
+    numbers (pymavlink packs each), and the recorder (the tlog) gets each frame on its own."""
+
+    async def main() -> None:
+        inbox = Inbox()
+        link = Link(parse_endpoint(f"udpin:{LOOPBACK}:0"), 255, 191, inbox)
+        recorded: list[bytes] = []
+        link.recorder = recorded.append
+        await link.open()
+        assert link.local_address is not None
+        vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            vehicle.bind((LOOPBACK, 0))
+            vehicle.sendto(frame(ping(0)), link.local_address)  # the link learns its peer
+            await inbox.wait(lambda m: True)
+            recorded.clear()  # the recorder has the frame received, too
+            assert link.send_all([ping(1), ping(2), ping(3)])
+            got = decode(await recv_from(vehicle))  # one datagram
+            assert [m.value for m in got] == [1, 2, 3]
+            seqs = [m.get_seq() for m in got]
+            assert seqs == [seqs[0], (seqs[0] + 1) % 256, (seqs[0] + 2) % 256]
+            assert [decode(r)[0].value for r in recorded] == [1, 2, 3]
+            assert b"".join(recorded) == b"".join(m.get_msgbuf() for m in got)
+            assert link.stats["tx messages"] == 3
+        finally:
+            link.close()
+            vehicle.close()
+
+    asyncio.run(main())
