@@ -4,13 +4,16 @@ Tasks, all owned by one ``asyncio.TaskGroup`` (an exception in any of them stops
 with the reason logged; nothing is fire-and-forget):
 
 * **link**: keeps a TCP or serial link open (reopens it when it drops);
-* **receive**: takes parsed messages off the link's queue and updates the telemetry, the
-  pending requests and the engagement state;
+* **receive**: while it runs, every parsed message is handled in the link's own callback, as
+  it is read (telemetry, pending requests, engagement state: no queue, no extra pass of the
+  event loop per message); an exception raised there is handed to this task, which raises it
+  in the TaskGroup. Messages read before it starts wait in a queue and go first, in order;
 * **tick**: the control loop on a drift-free monotonic schedule (default 50 Hz,
   :class:`usv_companion.clock.Ticker`): state machine, prediction to the control instant
   (:mod:`usv_companion.predict`), the controller, the allocation, the set-point;
 * **send**: writes queued messages (heartbeats, commands, STATUSTEXT) to the link; the tick
-  writes its own set-point at once when nothing is queued ahead of it (writes never block);
+  writes its own set-point at once when nothing is queued ahead of it (writes never block), and
+  after it its status values (NAMED_VALUE_FLOAT), in one datagram on UDP;
 * **heartbeat**: HEARTBEAT at 1 Hz as MAV_TYPE_ONBOARD_CONTROLLER from
   MAV_COMP_ID_ONBOARD_COMPUTER, with the configured sysid;
 * **session**: start-up with the vehicle (origin, MAV_GCS_SYSID, stream rates), the rates
@@ -44,7 +47,7 @@ from typing import Any, Protocol
 
 from ..clock import Clock, MonotonicClock, Tick, Ticker
 from ..columns import OBSERVER_COLUMNS, SHADOW_COLUMNS
-from ..controller import Controller, LawOutput, VesselState
+from ..controller import Controller, ControlStep, LawOutput, VesselState
 from ..current_observer import CurrentObserver
 from ..errors import LinkError, UsvError
 from ..guidance import make_guidance
@@ -211,6 +214,9 @@ class Daemon:
         self.csv: RunLog | None = None
         self.tlog: TlogWriter | None = None
         self._rx: asyncio.Queue[tuple[MAVMessage, float]] | None = None
+        self._direct = False  # the receive task runs: messages are handled as they are read
+        self._rx_failure: BaseException | None = None  # what handling a message raised
+        self._rx_failed: asyncio.Event | None = None
         self._tx: asyncio.Queue[tuple[MAVMessage, float | None]] | None = None
         self._stop_event: asyncio.Event | None = None
         self._tg: asyncio.TaskGroup | None = None
@@ -277,7 +283,7 @@ class Daemon:
         if self._tx is not None:
             self._tx.put_nowait((msg, tick_start))
 
-    def _send_from_tick(self, msg: MAVMessage, tick_start: float, measure: bool = True) -> None:
+    def _send_from_tick(self, msg: MAVMessage, tick_start: float) -> None:
         """Write a message the tick produced: at once when nothing is queued ahead of it.
 
         The link's writes never block (UDP sendto, or a bounded buffer on streams), so the tick
@@ -286,10 +292,21 @@ class Daemon:
         """
         tx, link = self._tx, self.link
         if tx is None or link is None or not tx.empty():
-            self.queue_message(msg, tick_start if measure else None)
+            self.queue_message(msg, tick_start)
             return
-        if link.send(msg) and measure and link.last_send_time is not None:
+        if link.send(msg) and link.last_send_time is not None:
             self.stats.send_latency.add(link.last_send_time - tick_start)
+
+    def _send_all_from_tick(self, msgs: list[MAVMessage]) -> None:
+        """Write what the tick made after its set-point (status values) at once, in one
+        datagram on UDP (:meth:`Link.send_all`), when nothing is queued ahead of it; else
+        queue it, in order."""
+        tx, link = self._tx, self.link
+        if tx is None or link is None or not tx.empty():
+            for msg in msgs:
+                self.queue_message(msg)
+            return
+        link.send_all(msgs)
 
     def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT to the vehicle (ArduPilot forwards it to the ground station)."""
@@ -308,6 +325,8 @@ class Daemon:
         """Run until a signal or a failure. Returns the exit code (0, or 1 on a failure)."""
         loop = asyncio.get_running_loop()
         self._rx = asyncio.Queue(maxsize=RX_QUEUE_MAX)
+        self._rx_failed = asyncio.Event()
+        self._rx_failure = None
         self._tx = asyncio.Queue()
         self._stop_event = asyncio.Event()
         self.t_start = self.clock.now()
@@ -446,6 +465,18 @@ class Daemon:
     # ------------------------------------------------------------------ receiving
 
     def _on_message(self, msg: MAVMessage, t: float) -> None:
+        """The link's callback: handle the message now while the receive task runs, else queue
+        it for that task (see the module docstring)."""
+        if self._direct:
+            if self._rx_failure is not None:  # the service is stopping on that failure
+                return
+            try:
+                self._dispatch(msg, t)
+            except Exception as exc:  # raised in the TaskGroup by the receive task
+                assert self._rx_failed is not None
+                self._rx_failure = exc
+                self._rx_failed.set()
+            return
         assert self._rx is not None
         try:
             self._rx.put_nowait((msg, t))
@@ -453,14 +484,18 @@ class Daemon:
             self.stats.rx_dropped += 1
 
     async def _receive_task(self) -> None:
-        rx = self._rx
-        assert rx is not None
-        while True:
-            msg, t = await rx.get()
+        rx, failed = self._rx, self._rx_failed
+        assert rx is not None and failed is not None
+        while not rx.empty():  # what came before the service started, in order
+            msg, t = rx.get_nowait()
             self._dispatch(msg, t)
-            while not rx.empty():
-                msg, t = rx.get_nowait()
-                self._dispatch(msg, t)
+        self._direct = True
+        try:
+            await failed.wait()
+            assert self._rx_failure is not None
+            raise self._rx_failure
+        finally:
+            self._direct = False
 
     def _dispatch(self, msg: MAVMessage, t: float) -> None:
         if self.hooks.on_message is not None:
@@ -642,18 +677,26 @@ class Daemon:
         )
 
     def _tick(self, tick: Tick) -> None:
+        """One control tick: the state machine, then this tick's set-point, written at once;
+        what does not decide the set-point (statistics, status lines, GCS status) comes after
+        it, so that it never delays the datagram (issue 10)."""
         now = tick.start
+        counted = self.state is not State.WAITING_LINK  # its telemetry age goes in the report
         self._lateness = max(tick.lateness, self._lateness * self._lateness_decay)
-        age = self.telemetry.age(now)
-        if age is not None and self.state is not State.WAITING_LINK:
-            self.stats.telemetry_age.add(age)
         new, reason = next_state(self.state, self.conditions(now))
         if new is not self.state:
             self._transition(new, reason, now)
+        self._steer(tick)
+        age = self.telemetry.age(now)
+        if age is not None and counted:
+            self.stats.telemetry_age.add(age)
         self._status_line(now)
         if now - self._last_gcs_status_t >= GCS_STATUS_PERIOD_S - 1e-6:
             self._last_gcs_status_t = now
             self._gcs_status()
+
+    def _steer(self, tick: Tick) -> None:
+        """This tick's set-point for the state the tick is in (none while not steering)."""
         enc = self.encoder
         if enc is None:
             return
@@ -684,10 +727,12 @@ class Daemon:
         if self.observer is not None and self.observer_state:
             values += [("cur_n", self.observer_state[2]), ("cur_e", self.observer_state[3])]
         boot = self.boot_ms()
-        for name, value in values:
-            self.queue_message(
+        self._send_all_from_tick(
+            [
                 mavlink2.MAVLink_named_value_float_message(boot, name.encode("ascii"), value)
-            )
+                for name, value in values
+            ]
+        )
 
     def _leg_ended(self, summary: LegSummary) -> None:
         log.info(
@@ -831,8 +876,9 @@ class Daemon:
             return
         self._last_s_dot = float(law.s_dot)
         path = mission.path
-        shadow_row = self._shadow_step(x, tick, path) if self.shadow is not None else ()
         if step.done and mission.end != "loop":
+            if self.shadow is not None:
+                self._shadow_step(x, tick, path)
             last = self.legs.finish(complete=True) if self.legs is not None else None
             if last is not None:
                 self._leg_ended(last)
@@ -844,9 +890,6 @@ class Daemon:
         looping = mission.end == "loop" and not path.closed
         if looping and ctl.s is not None and ctl.s >= path.length:
             ctl.s -= path.length
-        if self.legs is not None:
-            for ended in self.legs.update(now, step.s, float(law.y_e)):
-                self._leg_ended(ended)
         u_d = mission.speeds.at(step.s)
         r_d = 0.0
         if not enc.spec.knows_tau:
@@ -857,11 +900,13 @@ class Daemon:
             u_d -= self.vessel.ki_u / mission.gains.k1 * float(law.z_u)
             r_d = clamp_rate(r_ref, r_max)
             if not math.isfinite(r_d):  # never a full-rate turn from a NaN (see clamp_rate)
+                self._after_send(x, tick, step)
                 self._fail("non-finite yaw-rate reference r_d", tick)
                 return
         boot = self.boot_ms()
         sp = enc.command(float(law.tau_u), float(law.tau_r), u_d, r_d, boot, u=x.u)
         self._send_setpoint(sp, tick)
+        shadow_row = self._after_send(x, tick, step)
         if sp.tau_u is not None and sp.tau_r is not None:
             self.inputs.record(now, sp.tau_u, sp.tau_r)
             if obs and self.observer is not None:  # one Euler step, as batch's zoh mode
@@ -870,11 +915,12 @@ class Daemon:
                 self.observer_state = tuple(o + d * dt for o, d in zip(obs, rates, strict=True))
         if now - self._last_status_t >= self._status_period - 1e-6:
             self._last_status_t = now
-            for name, value in (("xte", law.y_e), ("ate", law.x_e), ("hdg_e", law.phi_e)):
-                nvf = mavlink2.MAVLink_named_value_float_message(
-                    boot, name.encode("ascii"), float(value)
-                )
-                self._send_from_tick(nvf, now, measure=False)
+            self._send_all_from_tick(
+                [
+                    mavlink2.MAVLink_named_value_float_message(boot, name, float(value))
+                    for name, value in ((b"xte", law.y_e), (b"ate", law.x_e), (b"hdg_e", law.phi_e))
+                ]
+            )
         if self.csv is not None:
             t0 = self.t_engaged if self.t_engaged is not None else now
             self.csv.write(
@@ -902,6 +948,16 @@ class Daemon:
                     *shadow_row,
                 )
             )
+
+    def _after_send(self, x: VesselState, tick: Tick, step: ControlStep) -> tuple[float, ...]:
+        """What only records a step, once its set-point is out: the --shadow law (its CSV
+        values, returned) and the leg quality (a leg's end says so in a STATUSTEXT)."""
+        assert self.mission is not None
+        row = self._shadow_step(x, tick, self.mission.path) if self.shadow is not None else ()
+        if self.legs is not None:
+            for ended in self.legs.update(tick.start, step.s, float(step.law.y_e)):
+                self._leg_ended(ended)
+        return row
 
     def _shadow_step(self, x: VesselState, tick: Tick, path: Path) -> tuple[float, ...]:
         """One step of the --shadow law on the state the main law saw: SHADOW_COLUMNS' values.
