@@ -275,9 +275,23 @@ def denormalise(
 # --- (A2), (A3) RC PWM -------------------------------------------------------------------------
 
 
-def normalised_to_pwm(value: float) -> int:
-    """(A2): 1500 + 500 value, rounded to whole microseconds, within 1000..2000."""
-    return round(PWM_NEUTRAL + PWM_HALF_RANGE * clip(value))
+def normalised_to_pwm(value: float, dead_zone: float = 0.0) -> int:
+    """(A2): 1500 + 500 value, rounded to whole microseconds, within 1000..2000.
+
+    With the channel's dead zone dz (RCn_DZ, us; Rover's default is 30 on ch1 and ch3) a
+    non-zero value is moved out of it, the inverse of (A3)::
+
+        pwm = 1500 + sign(value) (dz + (500 - dz) |value|)                                 (A2')
+
+    so that Rover reads back ``value`` instead of 0 for |value| < dz/500 and (|value| 500 - dz)
+    / (500 - dz) above it (measured on ArduPilot's motorboat: a 30 us dead zone swallowed
+    every steering command below 6 % of full, and the yaw loop limit-cycled through it).
+    """
+    v = clip(value)
+    if dead_zone > 0.0 and v != 0.0:
+        mag = dead_zone + (PWM_HALF_RANGE - dead_zone) * abs(v)
+        return round(PWM_NEUTRAL + math.copysign(mag, v))
+    return round(PWM_NEUTRAL + PWM_HALF_RANGE * v)
 
 
 def pwm_to_normalised(
@@ -367,17 +381,20 @@ def tau_to_rc(
     tau_r: float,
     pilot_steer_type: int = PILOT_STEER_DEFAULT,
     u: float = 0.0,
+    dead_zones: tuple[int, int] = (0, 0),
 ) -> RcPwm:
-    """tau -> RC ch1/ch3 PWM through (A1), (A2), pre-compensating Rover's steering reversal.
+    """tau -> RC ch1/ch3 PWM through (A1), (A2'), pre-compensating Rover's steering reversal.
 
-    ``u``: the surge speed (m/s), for the rudder allocation (R1).
+    ``u``: the surge speed (m/s), for the rudder allocation (R1). ``dead_zones``: RC1_DZ and
+    RC3_DZ of the vehicle (us), moved out of by (A2').
     """
+    dz_steer, dz_thr = dead_zones
     n = normalise(vessel, tau_u, tau_r, u)
-    throttle_pwm = normalised_to_pwm(n.throttle)
+    throttle_pwm = normalised_to_pwm(n.throttle, dz_thr)
     # Rover decides on the integer throttle it reads back, so decide on the same number
-    thr_in = rover_control_in(throttle_pwm, ROVER_THROTTLE_HIGH_IN)
+    thr_in = rover_control_in(throttle_pwm, ROVER_THROTTLE_HIGH_IN, dead_zone=dz_thr)
     steer = n.steering * pilot_steering_sign(thr_in, pilot_steer_type)
-    return RcPwm(normalised_to_pwm(steer), throttle_pwm)
+    return RcPwm(normalised_to_pwm(steer, dz_steer), throttle_pwm)
 
 
 def rc_to_tau(

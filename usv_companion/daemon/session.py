@@ -24,6 +24,7 @@ import logging
 from collections import Counter
 from typing import TYPE_CHECKING
 
+from ..allocation import RC_CHANNEL_STEERING, RC_CHANNEL_THROTTLE
 from ..clock import wait_for
 from ..mavlink.link import mavlink2
 from ..mission.exchange import MissionExchange
@@ -168,6 +169,9 @@ class Session:
                     d.blocker, short = refusal
                     log.error("refusing to engage: %s", d.blocker)
                     d.statustext(f"USV refuses: {short}", mavlink2.MAV_SEVERITY_ERROR)
+            if d.encoder is not None and d.encoder.spec.knows_tau:
+                # beside the rest too: until the answer comes the dead zones count as 0
+                d.spawn(self.read_dead_zones(), "rc-dead-zones")
             if d.cfg.output == "guided-rate" and d.mission is not None:
                 # beside the rest of the start-up: a vehicle without WP_SPEED delays nothing
                 d.spawn(self.check_guided_speed(max(d.mission.speeds.speeds)), "wp-speed")
@@ -206,6 +210,28 @@ class Session:
                 top_speed,
                 wp_speed,
             )
+
+    async def read_dead_zones(self) -> None:
+        """RC1_DZ and RC3_DZ (us) for the manual outputs' encoder (allocation, A2').
+
+        Rover reads an overridden channel through its dead zone (``RC_Channel::
+        pwm_to_angle_dz_trim``; 30 us by default), so without this every command within 6 % of
+        neutral is lost. A vehicle that does not answer keeps (0, 0).
+        """
+        d = self.d
+        zones = []
+        for ch in (RC_CHANNEL_STEERING, RC_CHANNEL_THROTTLE):
+            value = await d.requests.param(d.target, f"RC{ch}_DZ")
+            zones.append(0 if value is None or not 0 <= value <= 500 else int(value))
+        if d.encoder is not None:
+            d.encoder.dead_zones = (zones[0], zones[1])
+        log.info(
+            "RC dead zones: RC%d_DZ=%d us, RC%d_DZ=%d us (commands moved out of them)",
+            RC_CHANNEL_STEERING,
+            zones[0],
+            RC_CHANNEL_THROTTLE,
+            zones[1],
+        )
 
     async def download_mission(self) -> None:
         """The vehicle's own mission, over the service's link, bound to the daemon."""

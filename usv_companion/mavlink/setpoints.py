@@ -167,6 +167,9 @@ class SetpointEncoder:
         self.target_system = target_system
         self.target_component = target_component
         self.pilot_steer_type = pilot_steer_type
+        # RC1_DZ, RC3_DZ of the vehicle (us), read at start-up: non-zero commands are moved out
+        # of them (allocation, A2'); (0, 0) until known
+        self.dead_zones: tuple[int, int] = (0, 0)
 
     def command(
         self,
@@ -183,14 +186,18 @@ class SetpointEncoder:
         """
         name = self.spec.name
         if name == "manual-rc":
-            pwm = allocation.tau_to_rc(self.vessel, tau_u, tau_r, self.pilot_steer_type, u)
+            pwm = allocation.tau_to_rc(
+                self.vessel, tau_u, tau_r, self.pilot_steer_type, u, self.dead_zones
+            )
             applied = self._rover_manual_tau(pwm.steering_pwm, pwm.throttle_pwm, u)
             msg = rc_override(
                 self.target_system, self.target_component, pwm.steering_pwm, pwm.throttle_pwm
             )
             return Setpoint(msg, applied.tau_u, applied.tau_r)
         if name == "manual-control":
-            pwm = allocation.tau_to_rc(self.vessel, tau_u, tau_r, self.pilot_steer_type, u)
+            pwm = allocation.tau_to_rc(
+                self.vessel, tau_u, tau_r, self.pilot_steer_type, u, self.dead_zones
+            )
             steer = allocation.normalised_to_manual_control(
                 allocation.pwm_to_normalised(pwm.steering_pwm)
             )
@@ -213,8 +220,13 @@ class SetpointEncoder:
         """The thrust Rover's MANUAL mode makes of two channels: it reads them as integers,
         throttle in whole percent and steering in 1/4500 (``RC_Channel::pwm_to_angle_dz_trim``),
         flips the steering when backing (PILOT_STEER_TYPE 0), then mixes."""
-        thr_in = allocation.rover_control_in(throttle_pwm, allocation.ROVER_THROTTLE_HIGH_IN)
-        str_in = allocation.rover_control_in(steering_pwm, allocation.ROVER_STEERING_HIGH_IN)
+        dz_steer, dz_thr = self.dead_zones
+        thr_in = allocation.rover_control_in(
+            throttle_pwm, allocation.ROVER_THROTTLE_HIGH_IN, dead_zone=dz_thr
+        )
+        str_in = allocation.rover_control_in(
+            steering_pwm, allocation.ROVER_STEERING_HIGH_IN, dead_zone=dz_steer
+        )
         sign = allocation.pilot_steering_sign(thr_in, self.pilot_steer_type)
         return allocation.denormalise(
             self.vessel,
