@@ -49,15 +49,18 @@ def test_the_rudder_has_no_moment_at_rest_and_reverses_astern():
 
 
 def test_near_rest_the_division_has_a_floor_and_the_law_asks_only_what_the_rudder_gives():
+    # moments in units of c (the profile's yaw scale is free: 0.045 c and 22.5 c were 0.01 and
+    # 5 N m with c = 0.2222 before the yaw axis was rescaled)
+    small, large = 0.045 * C, 22.5 * C
     # at rest: divided by c floor^2, never by 0
-    n = allocation.normalise(BOAT, 0.0, 0.01, u=0.0)
+    n = allocation.normalise(BOAT, 0.0, small, u=0.0)
     assert math.isfinite(n.steering)
-    assert n.steering == pytest.approx(0.01 / (C * RUDDER_U_FLOOR_M_S**2))
+    assert n.steering == pytest.approx(small / (C * RUDDER_U_FLOOR_M_S**2))
     # the law's moment is cut to c u^2 first: at rest nothing, so the rudder stays centred
-    _, tau_r = saturate(BOAT, 0.0, 5.0, u=0.0)
+    _, tau_r = saturate(BOAT, 0.0, large, u=0.0)
     assert tau_r == 0.0
     u = 0.2
-    _, tau_r = saturate(BOAT, 0.0, 5.0, u=u)
+    _, tau_r = saturate(BOAT, 0.0, large, u=u)
     assert tau_r == pytest.approx(C * u * u)
     steer = allocation.normalise(BOAT, 0.0, tau_r, u=u).steering
     assert steer == pytest.approx((u / RUDDER_U_FLOOR_M_S) ** 2)  # partial, growing smoothly

@@ -49,7 +49,7 @@ from .controller import (
 from .current_observer import CurrentObserver
 from .dynamics import Disturbance, Plant, rk4_step
 from .frenet import serret_frenet_errors
-from .guidance import LookAhead
+from .guidance import LookAhead, with_integral
 from .mission.model import SpeedProfile
 from .ops import ArrayOps, Ops, ScalarOps
 from .paths import Path
@@ -283,6 +283,7 @@ def simulate_batch(
         )
     # the given velocity is over ground; the plant's is relative to the water (as simulate)
     state: tuple[Any, ...] = plant.state_from_ground(*start)
+    guidance = with_integral(guidance, vessel.ilos_kappa, vessel.ilos_gate_m)  # the profile's
     z0 = initial_law_state(vessel, guidance)
     z: tuple[Any, ...] = tuple(zi + 0.0 * s for zi in z0) if not scalar else z0
     n_z = len(z)

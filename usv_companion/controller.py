@@ -45,6 +45,7 @@ from .guidance import (
     los_acceleration,
     los_rates,
     los_terms,
+    with_integral,
 )
 from .ops import Ops, ScalarOps
 from .paths import Path, PathSample
@@ -75,7 +76,10 @@ def initial_law_state(vessel: VesselModel, guidance: LookAhead) -> tuple[float, 
 
 
 def reset_integrators(vessel: VesselModel, z: tuple[Any, ...]) -> tuple[Any, ...]:
-    """``z`` with the integral states set to 0 (on engage and on takeover)."""
+    """``z`` with the integral states set to 0 (on engage and on takeover); with the profile's
+    cross-track integral (``ilos_kappa`` > 0) the guidance states too."""
+    if vessel.ilos_kappa > 0.0:
+        return tuple(0.0 * zi for zi in z)
     if not vessel.integral:
         return z
     return (*z[: len(z) - len(INTEGRAL_STATES)], 0.0 * z[-2], 0.0 * z[-1])
@@ -306,6 +310,7 @@ class Controller:
                 raise ValueError(f"desired speed u_d must be in (0, 50) m/s, got {u_d!r}")
             speed = float(u_d)
             u_d = lambda s: speed  # noqa: E731
+        guidance = with_integral(guidance, vessel.ilos_kappa, vessel.ilos_gate_m)  # the profile's
         self.vessel = vessel
         self.path = path
         self.guidance = guidance

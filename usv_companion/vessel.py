@@ -65,6 +65,14 @@ class VesselModel:
         s^3 + k3 s^2 + k2 s + ki_r: stable for ki_r < k2 k3.
     z_u_max_m, z_r_max_rad_s : anti-windup clamps of the integrals of Theta1 (m) and of
         Theta2 (rad s).
+    ilos_kappa : gain kappa (-) of an integral of the cross-track error in the guidance
+        (integral LOS on the mission's look-ahead, :func:`usv_companion.guidance.with_integral`;
+        docs/control.md): phi_los = -atan((y_e + kappa y_int) / Delta). 0: off, the paper's
+        guidance. It removes a steady cross-track offset that a biased course (a heading or
+        velocity bias of the autopilot's estimate, a crab the model does not predict) leaves
+        when Theta2 is held at 0.
+    ilos_gate_m : band (m) of conditional integration of that integral: its rate is scaled by
+        g^2 / (g^2 + y_e^2), so an approach from far off does not wind it up.
     thruster_y_m : lateral lever arm of each thruster for ``skid``, m.
     thrust_fwd_max_n, thrust_rev_max_n : bollard thrust of one thruster ahead / astern, N.
     length_m : overall length, m (for plots and sanity checks).
@@ -98,6 +106,8 @@ class VesselModel:
     ki_r: float = 0.0  # integral gain on Theta2 (1/s^3), 0: the paper's law
     z_u_max_m: float = 5.0  # clamp of the integral of Theta1 (m)
     z_r_max_rad_s: float = 2.0  # clamp of the integral of Theta2 (rad s)
+    ilos_kappa: float = 0.0  # integral-LOS gain on y_e (-), 0: the paper's guidance
+    ilos_gate_m: float = 5.0  # conditional-integration band of the integral LOS (m)
     source: str = ""  # citation of the parameters
 
     def __post_init__(self) -> None:
@@ -165,7 +175,9 @@ def validate_vessel(vessel: VesselModel) -> None:
         value = getattr(vessel, name)
         if not math.isfinite(value) or value < 0:
             raise VesselError(f"{where}: field {name!r} must be >= 0, got {value!r}")
-    for name in ("z_u_max_m", "z_r_max_rad_s"):
+    if not math.isfinite(vessel.ilos_kappa) or vessel.ilos_kappa < 0:
+        raise VesselError(f"{where}: field 'ilos_kappa' must be >= 0, got {vessel.ilos_kappa!r}")
+    for name in ("z_u_max_m", "z_r_max_rad_s", "ilos_gate_m"):
         value = getattr(vessel, name)
         if not math.isfinite(value) or value <= 0:
             raise VesselError(f"{where}: field {name!r} must be positive, got {value!r}")
@@ -254,7 +266,8 @@ OTTER = VesselModel(
 #          (throttle_force = throttle_out * 50; hull_drag = 0.5 u^2, signed), i.e.
 #          0.1 (pwm - 1500) - 0.5 u|u|
 #   yaw    r = 2 u / D(steer), D = 1.8 sin(35 deg) / sin(steer 35 deg) (turning circle, m):
-#          r = (2 / 1.8) u sin(35 steer deg) / sin(35 deg); no yaw inertia, no sideslip.
+#          r = (2 / 1.8) u sin(35 steer deg) / sin(35 deg); no yaw inertia, no sideslip (the
+#          velocity through the water stays along the heading).
 # Assumptions, to put it into the diagonal model of eq. (2):
 #   m11 = m = 1 kg: Sailboat sets no mass of its own (the Aircraft base's); not identified.
 #   d11: the quadratic drag linearised as a secant at the design speed u0 = 5 m/s,
@@ -262,50 +275,100 @@ OTTER = VesselModel(
 #        integral action (ki_u) takes up the difference.
 #   yaw:  m33 r_dot = -d33 r + tau_r with (R1) tau_r = c u|u| steer: steady r = c u^2 steer / d33.
 #        Matching r = k u steer, k = 2/1.8 = 1.11 1/m (full steer; small steer gives 1.18), at
-#        u0 gives c / d33 = k / u0. The scale is free: d33 = 1 N m s, so c = 0.222 N m s^2/m^2;
-#        m33 = d33 T with T = 0.05 s (no yaw inertia in the SIM: about the autopilot's and the
-#        telemetry's lag). Measured on ArduPilot (manual-rc, Case 2 line): T = 0.02 s left a
-#        slow limit cycle (y_e RMS 0.91 m); d33 = 100 (to shrink the Munk moment (m11 - m22)
-#        u v that a reported v of -0.05 m/s gives) made the law lean on the biased reported
-#        yaw rate through d33 r (mean y_e +1.1 m); d33 = 100 with a soft sway (m22 = 2,
-#        d22 = 2) diverged (27 % slow, 15 m off). This hull's law is sensitive to the
-#        reported v (a heading/course offset): the stiff sway model turns v = -0.05 m/s into
-#        a predicted beta_dot, and the model's Munk moment into a yaw-rate bias of the
-#        latency prediction. A lighter hull model (m11 = 0.1, m22 = 0.2, d22 = 0.2: Munk
-#        and sway couplings 10x weaker) took the mean y_e to -0.007 m but left y_e RMS
-#        0.37 m and the speed 4.9 % slow within the window. Not solved: see docs/control.md.
-#        Off u0 the real yaw gain is u/u0 times the model's; ki_r takes up the steady part.
-#   sway: no sideslip in the SIM: m22 = 2 m11 (the law needs m22 > m11) and d22 = 100 m11,
-#        so v stays below 1 % of u r.
-# Integral action is on (ki_u, ki_r): the model is known to be wrong away from u0.
+#        u0 gives c / d33 = k / u0. The scale of the yaw axis is free (the allocation divides
+#        by c): d33 = 1000 N m s, so c = 222.2 N m s^2/m^2; m33 = d33 T with T = 0.05 s (no
+#        yaw inertia in the SIM: about the autopilot's and the telemetry's lag). The large
+#        scale makes the Munk moment (m11 - m22) u v, which a hull without sideslip does not
+#        have, negligible against d33 r: a reported v of -0.05 m/s gives 0.002 rad/s.
+#   sway: no sideslip in the SIM, yet ArduPilot reports v ~ -0.04..-0.1 m/s on a straight
+#        line (its velocity and heading estimates disagree by ~0.01-0.02 rad). The sway model
+#        must not act on it: m22 = 10 m11 makes the skid term -(m11/m22) u r small (the
+#        velocity follows the heading, as in the SIM) and d22 = 1 N s/m (d22/m22 = 0.1 1/s)
+#        keeps the predicted v_dot, hence beta_dot, below 0.001 rad/s for that v.
+#        Measured (manual-rc, Case 2 line): the previous stiff sway model (m22 = 2, d22 = 100,
+#        d33 = 1) predicted beta_dot = 0.5 rad/s from the reported v: y_e RMS 0.087-0.43 m
+#        manual-rc, mean 2.0 m off in guided-rate (docs/control.md, "On ArduPilot").
+#   cross track: the course the law is fed (EKF velocity) is off the true track by the same
+#        0.01-0.02 rad; the profile's integral LOS (ilos_kappa) takes it up.
+# Integral action is on (ki_u, ki_r, ilos_kappa): the model is known to be wrong away from u0.
 ARDUPILOT_MOTORBOAT = VesselModel(
     name="ardupilot-motorboat",
     m11=1.0,  # kg (assumed, see above)
-    m22=2.0,  # kg
-    m33=0.05,  # kg m^2, d33 x 0.05 s
+    m22=10.0,  # kg
+    m33=50.0,  # kg m^2, d33 x 0.05 s
     d11=2.5,  # N s/m, secant of 0.5 u|u| at 5 m/s
-    d22=100.0,  # N s/m
-    d33=1.0,  # N m s (a scale, see above)
+    d22=1.0,  # N s/m
+    d33=1000.0,  # N m s (a scale, see above)
     tau_u_max=50.0,  # N, full throttle ahead
     tau_u_min=-50.0,  # N, full astern
     full_scale_tau_u=50.0,  # N
-    full_scale_tau_r=0.2222 * 25.0,  # N m, full steer at 5 m/s
+    full_scale_tau_r=222.22 * 25.0,  # N m, full steer at 5 m/s
     propulsion="rudder",
     thrust_fwd_max_n=50.0,  # N
     thrust_rev_max_n=50.0,  # N
-    rudder_moment_coeff=0.2222,  # N m s^2/m^2
+    rudder_moment_coeff=222.22,  # N m s^2/m^2
     length_m=1.0,  # m
     max_speed_m_s=10.5,  # top speed sqrt(50 / 0.5) = 10 m/s
     ki_u=4.0,  # 1/s^2: slow surge root ~ ki_u / k1 = 0.4 1/s
     ki_r=4.0,  # 1/s^3: slow course root ~ ki_r / k2 = 0.2 1/s
+    ilos_kappa=0.5,  # -: at 5 m/s poles -0.18, -1.4 1/s (Delta(0) = sqrt(10) m)
+    ilos_gate_m=5.0,  # m
     source=(
         "ArduPilot libraries/SITL/SIM_Sailboat.cpp (motorboat frame), reduced to eq. (2) with "
         "a rudder as commented in usv_companion/vessel.py"
     ),
 )
 
+# ArduPilot's SITL twin-thruster boat (SIM_Sailboat.cpp, frame "motorboat-skid", with
+# rover-skid.parm: SERVO1/SERVO3_FUNCTION = 73/74 ThrottleLeft/Right), as a skid profile. The
+# SIM takes steering = left - right and throttle_force = 50 (left + right) / 2, and turns as the
+# rudder boat does, r = 2 u / D(steering): the yaw rate grows with the speed (only at exactly
+# u = 0 does it turn, at 5 pi steering deg/s). Through ArduPilot's skid mixer (left = thr +
+# steer, right = thr - steer) the SIM's steering is 2 steer, so r ~ 2 k u steer with
+# k = 1.11-1.18 1/m.
+#   thrusters: each pushes 25 N at +-1 (50 N for both: the SIM's full throttle), either way.
+#   yaw:  m33 r_dot = -d33 r + tau_r, tau_r = 2 F y steer: steady r = 2 F y steer / d33. A skid
+#        allocation cannot follow the SIM's r ~ u, so the model matches it at u0 = 2.5 m/s,
+#        the middle of the shipped missions' 1-5 m/s: d33 = F y / (k u0) with k = 1.15 1/m;
+#        the yaw gain is then u / u0 of the model's (0.4-2 over 1-5 m/s). With m33 = 0.05 d33
+#        and k3 = 20 the law's yaw step is dead-beat on the model (tau_r / d33 = r + 0.05
+#        r_dot_cmd), so that gain error only scales the heading loop (rate 0.4-2 1/s), it
+#        does not destabilise it; ki_r takes up the steady part.
+#   The lever arm y is a scale, as d33 for the rudder profile: y = 50 m makes the Munk moment
+#        of a reported v = -0.05 m/s negligible (0.005 rad/s).
+#   surge and sway as the rudder profile (same hull in the SIM).
+ARDUPILOT_MOTORBOAT_SKID = VesselModel(
+    name="ardupilot-motorboat-skid",
+    m11=1.0,  # kg (assumed)
+    m22=10.0,  # kg
+    m33=0.05 * 25.0 * 50.0 / (1.15 * 2.5),  # kg m^2, d33 x 0.05 s
+    d11=2.5,  # N s/m, secant of 0.5 u|u| at 5 m/s
+    d22=1.0,  # N s/m
+    d33=25.0 * 50.0 / (1.15 * 2.5),  # N m s, 434.8: F y / (k u0)
+    tau_u_max=50.0,  # N, 2 x 25
+    tau_u_min=-50.0,  # N
+    tau_r_max=2.0 * 25.0 * 50.0,  # N m, (F_fwd + F_rev) y
+    full_scale_tau_u=50.0,  # N, both thrusters full ahead
+    full_scale_tau_r=2.0 * 25.0 * 50.0,  # N m, 2 F y (skid mix: left = thr + str)
+    propulsion="skid",
+    thruster_y_m=50.0,  # m (a scale, see above)
+    thrust_fwd_max_n=25.0,  # N
+    thrust_rev_max_n=25.0,  # N
+    length_m=1.0,  # m
+    max_speed_m_s=10.5,  # top speed sqrt(50 / 0.5) = 10 m/s
+    max_yaw_rate_rad_s=12.0,  # rad/s: 2 u / 0.9 m at full steer and 5 m/s is 11
+    ki_u=4.0,  # 1/s^2
+    ki_r=4.0,  # 1/s^3
+    ilos_kappa=0.5,  # -
+    ilos_gate_m=5.0,  # m
+    source=(
+        "ArduPilot libraries/SITL/SIM_Sailboat.cpp (motorboat-skid frame, rover-skid.parm), "
+        "reduced to eq. (2) with twin thrusters as commented in usv_companion/vessel.py"
+    ),
+)
+
 PROFILES: dict[str, VesselModel] = {
-    v.name: v for v in (CYBERSHIP2_PAPER, OTTER, ARDUPILOT_MOTORBOAT)
+    v.name: v for v in (CYBERSHIP2_PAPER, OTTER, ARDUPILOT_MOTORBOAT, ARDUPILOT_MOTORBOAT_SKID)
 }
 
 _FIELD_NAMES = tuple(f.name for f in fields(VesselModel))

@@ -2,7 +2,8 @@
 
 * :mod:`.los`: the improved LOS of Liu et al. (2017), eq. (5), (6), (12) with the corrected
   eq. (12), and the classic constant look-ahead LOS, with their closed-form time derivatives;
-* :mod:`.baselines`: the stateful laws (integral LOS, adaptive LOS) on the same look-ahead;
+* :mod:`.baselines`: the stateful laws (integral LOS, adaptive LOS) on the same look-ahead,
+  and :func:`with_integral`, the vessel profile's cross-track integral on a mission's law;
 * :mod:`.guided_rate`: the yaw-rate reference for an autopilot that closes its own rate loop
   (Rover's GUIDED), from the first step of the backstepping design;
 * :func:`make_guidance`: a law by name (what missions and the CLI use).
@@ -15,7 +16,7 @@ from __future__ import annotations
 import math
 
 from ..errors import UsvError
-from .baselines import BASELINE_LAWS, AdaptiveLOS, IntegralLOS, make_baseline
+from .baselines import BASELINE_LAWS, AdaptiveLOS, IntegralLOS, make_baseline, with_integral
 from .guided_rate import guided_heading_gain, guided_rate_reference
 from .los import (
     ClassicLOS,
@@ -51,6 +52,7 @@ __all__ = [
     "los_terms",
     "make_baseline",
     "make_guidance",
+    "with_integral",
 ]
 
 

@@ -280,6 +280,44 @@ class AdaptiveLOS(_OneStateOnBase):
         return GuidanceTerms(a - beta_hat, a_dot - z_dot, a_ddot - z_ddot, (z_dot,))
 
 
+# --- The vessel profile's integral on the mission's law ------------------------------------------
+
+
+def with_integral(law: LookAhead, kappa: float, gate_m: float | None = None) -> LookAhead:
+    """``law`` with an integral of the cross-track error when ``kappa`` > 0 (else ``law``).
+
+    The integral LOS (ILOS-1, ILOS-2) on ``law``'s own look-ahead Delta(x_e) and s_dot law,
+    steering the course as ``law`` does (``reference="course"``): with e = y_e + kappa y_int,
+
+        phi_los = -atan(e / Delta),   y_int_dot = sigma Delta y_e / (Delta^2 + e^2)
+
+    and sigma = g^2 / (g^2 + y_e^2) for ``gate_m`` = g (conditional integration). This is how
+    a vessel profile (``ilos_kappa``, ``ilos_gate_m``) adds integral action to the cross-track
+    error of any mission: the backstepping design of Liu et al. (2017) makes Theta2 = phi_e -
+    phi_los decay, so y_e = 0 at steady state only if the course it is fed is the true course
+    over ground. A constant course bias b (the autopilot's heading or velocity estimate off by
+    b, a crab the hull model does not predict) leaves y_e = -Delta tan(b) with the paper's
+    phi_los; with the integral the steady state needs y_e = 0 (y_int_dot = 0) and the
+    integral takes up b: kappa y_int = Delta tan(b).
+
+    Linearised on a straight line with Theta2 = 0: y_e'' + (U/Delta) y_e' + (U kappa/Delta^2)
+    y_e = 0, so the integral adds a pole near -kappa/Delta for kappa << U/4 (the paper's
+    Delta(0) = sqrt(10) m at 5 m/s: kappa = 0.5 gives poles at -0.18 and -1.4 1/s).
+
+    A law that has internal states already (ILOS, ALOS) is returned as it is: it has its own
+    integral. The result's name is ``law.name + "+ilos"``.
+
+    References
+    ----------
+    Børhaug, Pavlov, Pettersen (2008); see the module docstring.
+    """
+    if not kappa > 0.0 or getattr(law, "n_states", 0):
+        return law
+    return IntegralLOS(
+        base=law, kappa=kappa, reference="course", gate_m=gate_m, name=f"{law.name}+ilos"
+    )
+
+
 # --- Construction by name ------------------------------------------------------------------------
 
 BASELINE_LAWS: tuple[str, ...] = ("ilos", "alos", "improved-ilos", "improved-alos")
