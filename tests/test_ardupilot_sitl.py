@@ -241,12 +241,23 @@ def test_the_propulsion_check_refuses_a_rudder_profile_on_the_skid_frame(
 SPEED_M_S = 5.0  # the Case 2 line's speed
 
 
-@pytest.mark.parametrize("ardupilot_sitl", ["motorboat"], indirect=True)
-def test_the_case2_line_on_the_motorboat_with_its_rudder_profile(ardupilot_sitl: ArduPilotSitl):
-    """manual-rc with the rudder profile and integral action: the steady cross-track error and
-    the speed along the line, from ArduPilot's own telemetry on a second port. The goals of
-    issue 12 (RMS <= 0.05 m, |mean| <= 0.02 m, speed within 2 %) are printed; the assertions
-    are the bounds this test guarantees. ``ARDUPILOT_RUN_LOG=FILE`` keeps the daemon's run log."""
+@pytest.mark.parametrize(
+    ("ardupilot_sitl", "vessel", "output", "propulsion"),
+    [
+        ("motorboat", "ardupilot-motorboat", "manual-rc", "rudder"),
+        ("motorboat", "ardupilot-motorboat", "guided-rate", "rudder"),
+        ("motorboat-skid", "ardupilot-motorboat-skid", "manual-rc", "skid"),
+    ],
+    indirect=["ardupilot_sitl"],
+)
+def test_the_case2_line_on_the_motorboat_with_its_rudder_profile(
+    ardupilot_sitl: ArduPilotSitl, vessel: str, output: str, propulsion: str
+):
+    """The frame's own profile (integral action on speed, course and cross-track): the steady
+    cross-track error and the speed along the line, from ArduPilot's own telemetry on a second
+    port. The goals of issue 12 (RMS <= 0.05 m, |mean| <= 0.02 m, speed within 2 %) are
+    printed; the assertions are the bounds this test guarantees, far from the measured figures.
+    ``ARDUPILOT_RUN_LOG=FILE`` keeps the daemon's run log."""
     sitl = ardupilot_sitl
     obs = sitl.link
     request_interval(obs, mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10.0)
@@ -256,13 +267,13 @@ def test_the_case2_line_on_the_motorboat_with_its_rudder_profile(ardupilot_sitl:
         "--mission",
         MISSION,
         "--vessel",
-        "ardupilot-motorboat",
+        vessel,
         "--output",
-        "manual-rc",
+        output,
         "--auto-engage",
         *(["--log", os.environ["ARDUPILOT_RUN_LOG"]] if "ARDUPILOT_RUN_LOG" in os.environ else []),
     )
-    daemon.wait_for_line("propulsion: the vehicle has rudder", timeout=30)
+    daemon.wait_for_line(f"propulsion: the vehicle has {propulsion}", timeout=30)
     t_engaged, _ = daemon.wait_for_line("-> ENGAGED", timeout=30)
     samples: list[tuple[float, float, float]] = []
     end = t_engaged + SETTLE_S + WINDOW_S
@@ -281,12 +292,16 @@ def test_the_case2_line_on_the_motorboat_with_its_rudder_profile(ardupilot_sitl:
     speed = (steady[-1, 1] - steady[0, 1]) / (steady[-1, 0] - steady[0, 0])
     err = (speed - SPEED_M_S) / SPEED_M_S
     print(
-        f"\nmotorboat, rudder profile, manual-rc: steady y_e RMS {rms:.3f} m (goal 0.05), "
+        f"\n{sitl.frame}, {vessel}, {output}: steady y_e RMS {rms:.3f} m (goal 0.05), "
         f"mean {mean:+.3f} m (goal 0.02), max |y_e| {np.max(np.abs(steady[:, 2])):.3f} m; "
         f"speed along the line {speed:.3f} m/s ({err:+.1%}, goal 2 %)"
     )
     assert daemon.terminate(timeout=10) == 0
-    # measured over four runs: RMS 0.087-0.43 m, mean -0.012..+0.40 m (the goals are met on
-    # the speed only); what is guaranteed: no divergence, the speed within 2 %
-    assert np.max(np.abs(steady[:, 2])) < 2.0, "the rudder profile diverges"
+    # measured (30-55 s window): RMS 0.007 / 0.014 / 0.008 m, mean -0.001 / -0.003 / +0.003 m,
+    # speed +0.6 % (rudder manual-rc, rudder guided-rate, skid manual-rc). Before the profile's
+    # sway model was rescaled, the RC dead zone compensated and the cross-track integral added:
+    # RMS 0.035-0.43 m, mean up to 0.4 m (manual-rc), 2.0 m off in guided-rate.
+    assert np.max(np.abs(steady[:, 2])) < 2.0, "the profile diverges"
+    assert rms < 0.05, f"steady y_e RMS {rms:.3f} m"
+    assert abs(mean) < 0.05, f"steady mean y_e {mean:+.3f} m"
     assert abs(err) < 0.02, f"speed {speed:.3f} m/s, not within 2 % of {SPEED_M_S}"

@@ -107,8 +107,9 @@ def _mission(tmp_path: Path) -> Path:
 
 @pytest.mark.loopback
 def test_the_cross_track_integral_is_reset_on_takeover(tmp_path: Path):
-    """The fake vehicle sits still 14 m off the line, so the integral grows while engaged; the
-    operator's HOLD zeroes it, and it is not stepped until the next engagement."""
+    """The fake vehicle sits still 14 m off the line, so the integral grows (slowly, gated)
+    while engaged; the operator's HOLD zeroes it, and it is not stepped until the next
+    engagement."""
     vessel = tmp_path / "paper-ilos.yaml"
     vessel.write_text("base: cybership2-paper\nname: paper-ilos\nilos_kappa: 0.5\n")
 
@@ -117,7 +118,7 @@ def test_the_cross_track_integral_is_reset_on_takeover(tmp_path: Path):
         await rig.run_until(t0 + 3.0)
         ctl = rig.daemon.controller
         assert ctl is not None and ctl.guidance.name == "improved-los+ilos"
-        assert ctl.z[0] > 0.01
+        assert ctl.z[0] > 1e-3  # 0 until stepped; slow here, 14 m outside the 1 m gate
         mark = rig.line_count()
         rig.vehicle.set_mode(mavlink2.ROVER_MODE_HOLD)
         await rig.wait_for_line("-> READY", 3.0, start=mark)
@@ -149,8 +150,8 @@ def test_commands_are_moved_out_of_the_rc_dead_zone(value: float):
 
 def test_the_encoder_reports_what_rover_makes_of_the_compensated_channels():
     enc = SetpointEncoder("manual-rc", ARDUPILOT_MOTORBOAT, 1, 1)
-    c = ARDUPILOT_MOTORBOAT.rudder_moment_coeff
-    tau_r = 0.03 * c * 25.0  # 3 % steer at 5 m/s
+    c, n = ARDUPILOT_MOTORBOAT.rudder_moment_coeff, ARDUPILOT_MOTORBOAT.rudder_speed_exponent
+    tau_r = 0.03 * c * 5.0**n  # 3 % steer at 5 m/s
     enc.dead_zones = (30, 30)
     sp = enc.command(12.5, tau_r, 5.0, 0.0, 0, u=5.0)
     assert sp.msg.chan1_raw == 1530 + round(0.03 * 470)
@@ -176,3 +177,39 @@ def test_the_motorboat_profile_turns_a_reported_sway_into_no_yaw_bias():
     munk_rate = abs((b.m11 - b.m22) * u * v) / b.d33  # steady yaw-rate bias (rad/s)
     assert munk_rate < 0.005
     assert b.ilos_kappa > 0.0 and b.integral
+
+
+@pytest.mark.parametrize(
+    ("mission", "paper_settle_s"),
+    [("missions/paper-case1-circle.yaml", 11.42), (str(CASE2), 4.18)],
+)
+def test_with_the_integral_the_papers_cases_settle_within_0_3_s(mission: str, paper_settle_s):
+    """What the cross-track integral costs on the paper's cases (docs/control.md): the 0.1 m
+    settle time of ``simulate`` (exact model, zoh 50 Hz) moves by less than 0.3 s with
+    kappa = 0.5 and the default 1 m gate (measured 11.16 s and 3.92 s)."""
+    from usv_companion.simulate import SimConfig, simulate
+
+    m = load_mission(mission)
+    res = simulate(m, PAPER_ILOS, config=SimConfig(duration=40.0))
+    settle = res.metrics()["y_e_settle_s"]
+    assert settle is not None and abs(settle - paper_settle_s) <= 0.3
+
+
+def test_the_rudder_speed_exponent_is_checked_and_shapes_the_moment():
+    from usv_companion.errors import VesselError
+    from usv_companion.vessel import vessel_from_mapping
+
+    with pytest.raises(VesselError, match="rudder_speed_exponent"):
+        vessel_from_mapping({"base": "ardupilot-motorboat", "rudder_speed_exponent": 3})
+    b = ARDUPILOT_MOTORBOAT
+    assert b.rudder_speed_exponent == 1.0
+    # linear in u above the floor, nil at rest, reversed astern
+    m1 = allocation.denormalise(b, 0.0, 0.5, u=1.0).tau_r
+    assert allocation.denormalise(b, 0.0, 0.5, u=4.0).tau_r == pytest.approx(4.0 * m1)
+    assert allocation.denormalise(b, 0.0, 0.5, u=0.0).tau_r == 0.0
+    assert allocation.denormalise(b, 0.0, 0.5, u=-1.0).tau_r == pytest.approx(-m1)
+    # the law's moment is cut to c |u|^n: what the rudder gives at this speed
+    from usv_companion.controller import saturate
+
+    _, tau_r = saturate(b, 0.0, 1e9, u=2.0)
+    assert tau_r == pytest.approx(b.rudder_moment_coeff * 2.0)

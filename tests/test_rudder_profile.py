@@ -4,6 +4,7 @@ turning circle; the mission's speeds against the boat's profile (item 4)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -24,7 +25,15 @@ from usv_companion.vessel import (
 )
 from usv_companion.vessel_io import load_vessel
 
-BOAT = ARDUPILOT_MOTORBOAT
+# (R1) with the u|u| of a real rudder: the ArduPilot motorboat's hull with the rudder it had
+# before its profile took the SIM's linear turn rate (rudder_speed_exponent = 1)
+BOAT = dataclasses.replace(
+    ARDUPILOT_MOTORBOAT,
+    name="u2-rudder",
+    rudder_speed_exponent=2.0,
+    rudder_moment_coeff=222.22,
+    full_scale_tau_r=222.22 * 25.0,
+)
 C = BOAT.rudder_moment_coeff
 
 
@@ -80,12 +89,20 @@ def test_the_set_point_encoder_uses_the_speed_for_the_rudder():
 
 def test_the_motorboat_profile_matches_sim_sailboat_at_5_m_s():
     """SIM_Sailboat: r = 2 u sin(35 steer deg) / (1.8 sin 35 deg); surge 50 thr = 0.5 u^2."""
+    boat = ARDUPILOT_MOTORBOAT
+    c, n = boat.rudder_moment_coeff, boat.rudder_speed_exponent
     u, steer = 5.0, 1.0
     r_sim = 2.0 * u / 1.8
-    r_model = C * u * u * steer / BOAT.d33  # steady state of m33 r_dot = -d33 r + tau_r
-    assert r_model == pytest.approx(r_sim, rel=1e-3)
-    assert BOAT.d11 * u == pytest.approx(0.5 * u * u)  # the drag at the design speed
-    assert BOAT.integral
+    r_model = c * u**n * steer / boat.d33  # steady state of m33 r_dot = -d33 r + tau_r
+    assert r_model == pytest.approx(r_sim, rel=0.04)  # k = 1.15 1/m: between full and small
+    assert boat.d11 * u == pytest.approx(0.5 * u * u)  # the drag at the design speed
+    assert boat.integral
+    # the SIM turns on a fixed circle, so its r grows as u: so does the model's, at any speed
+    for u in (1.0, 2.5):
+        small = 0.1
+        r_sim = 2.0 * u * math.sin(math.radians(35 * small)) / (1.8 * math.sin(math.radians(35)))
+        tau_r = allocation.denormalise(boat, 0.0, small, u=u).tau_r
+        assert tau_r / boat.d33 == pytest.approx(r_sim, rel=0.03)
 
 
 def test_profile_schema_for_rudder(tmp_path: Path):

@@ -126,10 +126,14 @@ def clip(value: float, low: float = -1.0, high: float = 1.0) -> float:
 
 
 def rudder_dynamic_pressure(vessel: VesselModel, u: float, floor: bool = True) -> float:
-    """c u |u| of (R1) (N m per unit steer); with ``floor``, |u| taken at least as the floor."""
+    """c u |u| of (R1) (N m per unit steer), c sign(u) |u|^n for the profile's
+    ``rudder_speed_exponent`` n; with ``floor``, |u| taken at least as the floor."""
     if floor:
         u = math.copysign(max(abs(u), RUDDER_U_FLOOR_M_S), u if u != 0.0 else 1.0)
-    return vessel.rudder_moment_coeff * u * abs(u)
+    n = vessel.rudder_speed_exponent
+    if n == 2.0:
+        return vessel.rudder_moment_coeff * u * abs(u)
+    return vessel.rudder_moment_coeff * math.copysign(abs(u) ** n, u)
 
 
 def normalise(vessel: VesselModel, tau_u: float, tau_r: float, u: float = 0.0) -> Normalised:

@@ -90,11 +90,13 @@ def saturate(
 ) -> tuple[Any, Any]:
     """Clip the commands to the vessel's box limits (None means unbounded).
 
-    A ``rudder`` profile with the surge speed ``u`` (m/s) also limits |tau_r| to c u^2, the
-    rudder's moment at full steer (R1 of :mod:`usv_companion.allocation`).
+    A ``rudder`` profile with the surge speed ``u`` (m/s) also limits |tau_r| to c u^2 (c |u|^n
+    with its ``rudder_speed_exponent`` n), the rudder's moment at full steer (R1 of
+    :mod:`usv_companion.allocation`).
     """
     if vessel.propulsion == "rudder" and u is not None:
-        lim = vessel.rudder_moment_coeff * u * u
+        n = vessel.rudder_speed_exponent  # c |u|^n; n = 2 is the u^2 of (R1)
+        lim = vessel.rudder_moment_coeff * (u * u if n == 2.0 else (u * u) ** (0.5 * n))
         tau_r = ops.maximum(ops.minimum(tau_r, lim), -lim)
     if vessel.tau_u_max is not None:
         tau_u = ops.minimum(tau_u, vessel.tau_u_max)

@@ -57,6 +57,9 @@ class VesselModel:
         The rudder's lift grows with the square of the flow over it, so its moment is nil at
         rest; astern (u < 0) the flow over the rudder reverses and so does the moment: the same
         steer turns the boat the other way. (R1) ignores the propeller wash over the rudder.
+    rudder_speed_exponent : n of the generalised (R1), tau_r = c sign(u) |u|^n steer (2: the
+        rudder's lift, the default; 1: a boat whose turn rate grows only linearly with speed,
+        as ArduPilot's SIM_Sailboat turns on a fixed turning circle). Then c is N m (s/m)^n.
     actuator_lag_s : optional first-order lag of the actuators (s), ``None``: not known.
     ki_u : integral gain on the surge speed, 1/s^2 (0: off, the paper's law). With it the surge
         error obeys Theta1_ddot + k1 Theta1_dot + ki_u Theta1 = 0 on an exact model
@@ -101,13 +104,14 @@ class VesselModel:
     max_speed_m_s: float | None = None  # fastest plausible speed over ground (m/s)
     max_yaw_rate_rad_s: float | None = None  # fastest plausible |yaw rate| (rad/s)
     rudder_moment_coeff: float = 0.0  # yaw moment per (m/s)^2 at full steer (N m s^2/m^2)
+    rudder_speed_exponent: float = 2.0  # n: the rudder's moment grows as |u|^n (-)
     actuator_lag_s: float | None = None  # actuator time constant (s)
     ki_u: float = 0.0  # integral gain on Theta1 (1/s^2), 0: the paper's law
     ki_r: float = 0.0  # integral gain on Theta2 (1/s^3), 0: the paper's law
     z_u_max_m: float = 5.0  # clamp of the integral of Theta1 (m)
     z_r_max_rad_s: float = 2.0  # clamp of the integral of Theta2 (rad s)
     ilos_kappa: float = 0.0  # integral-LOS gain on y_e (-), 0: the paper's guidance
-    ilos_gate_m: float = 5.0  # conditional-integration band of the integral LOS (m)
+    ilos_gate_m: float = 1.0  # conditional-integration band of the integral LOS (m)
     source: str = ""  # citation of the parameters
 
     def __post_init__(self) -> None:
@@ -185,6 +189,13 @@ def validate_vessel(vessel: VesselModel) -> None:
         not math.isfinite(vessel.actuator_lag_s) or vessel.actuator_lag_s < 0
     ):
         raise VesselError(f"{where}: field 'actuator_lag_s' must be >= 0 or absent")
+    if not (
+        math.isfinite(vessel.rudder_speed_exponent) and 1.0 <= vessel.rudder_speed_exponent <= 2.0
+    ):
+        raise VesselError(
+            f"{where}: field 'rudder_speed_exponent' must be in [1, 2], "
+            f"got {vessel.rudder_speed_exponent!r}"
+        )
     if vessel.propulsion == "rudder":
         for name in ("rudder_moment_coeff", "thrust_fwd_max_n", "thrust_rev_max_n"):
             value = getattr(vessel, name)
@@ -273,13 +284,18 @@ OTTER = VesselModel(
 #   d11: the quadratic drag linearised as a secant at the design speed u0 = 5 m/s,
 #        d11 = 0.5 u0 = 2.5 N s/m (tau_u = 12.5 N = 25 % throttle holds 5 m/s). Off u0 the
 #        integral action (ki_u) takes up the difference.
-#   yaw:  m33 r_dot = -d33 r + tau_r with (R1) tau_r = c u|u| steer: steady r = c u^2 steer / d33.
-#        Matching r = k u steer, k = 2/1.8 = 1.11 1/m (full steer; small steer gives 1.18), at
-#        u0 gives c / d33 = k / u0. The scale of the yaw axis is free (the allocation divides
-#        by c): d33 = 1000 N m s, so c = 222.2 N m s^2/m^2; m33 = d33 T with T = 0.05 s (no
-#        yaw inertia in the SIM: about the autopilot's and the telemetry's lag). The large
-#        scale makes the Munk moment (m11 - m22) u v, which a hull without sideslip does not
-#        have, negligible against d33 r: a reported v of -0.05 m/s gives 0.002 rad/s.
+#   yaw:  m33 r_dot = -d33 r + tau_r with the rudder's moment linear in the speed
+#        (rudder_speed_exponent n = 1): tau_r = c u steer, steady r = c u steer / d33. That is
+#        the SIM's r = k u steer at every speed for c / d33 = k = 1.15 1/m (1.18 for small
+#        steer, 1.11 at full). With the u|u| of a real rudder (n = 2) the model could match it
+#        at one speed only: measured on tight-corners at 1 m/s (manual-rc) y_e RMS 0.109 m,
+#        max 0.29 m with n = 2 matched at 5 m/s, 0.035 m, max 0.13 m with n = 1. The scale of
+#        the yaw axis is free (the allocation divides by c): d33 = 1000 N m s, so c = 1150
+#        N m s/m; m33 = d33 T with T = 0.05 s (no yaw inertia in the SIM: about the
+#        autopilot's and the telemetry's lag; with k3 = 20 the law's step is then dead-beat
+#        on the model, tau_r / d33 = r + 0.05 r_dot_cmd). The large scale makes the Munk
+#        moment (m11 - m22) u v, which a hull without sideslip does not have, negligible
+#        against d33 r: a reported v of -0.05 m/s gives 0.002 rad/s.
 #   sway: no sideslip in the SIM, yet ArduPilot reports v ~ -0.04..-0.1 m/s on a straight
 #        line (its velocity and heading estimates disagree by ~0.01-0.02 rad). The sway model
 #        must not act on it: m22 = 10 m11 makes the skid term -(m11/m22) u r small (the
@@ -302,17 +318,18 @@ ARDUPILOT_MOTORBOAT = VesselModel(
     tau_u_max=50.0,  # N, full throttle ahead
     tau_u_min=-50.0,  # N, full astern
     full_scale_tau_u=50.0,  # N
-    full_scale_tau_r=222.22 * 25.0,  # N m, full steer at 5 m/s
+    full_scale_tau_r=1150.0 * 5.0,  # N m, full steer at 5 m/s
     propulsion="rudder",
     thrust_fwd_max_n=50.0,  # N
     thrust_rev_max_n=50.0,  # N
-    rudder_moment_coeff=222.22,  # N m s^2/m^2
+    rudder_moment_coeff=1150.0,  # N m s/m (n = 1)
+    rudder_speed_exponent=1.0,  # the SIM turns on a fixed circle: r grows as u
     length_m=1.0,  # m
     max_speed_m_s=10.5,  # top speed sqrt(50 / 0.5) = 10 m/s
     ki_u=4.0,  # 1/s^2: slow surge root ~ ki_u / k1 = 0.4 1/s
     ki_r=4.0,  # 1/s^3: slow course root ~ ki_r / k2 = 0.2 1/s
     ilos_kappa=0.5,  # -: at 5 m/s poles -0.18, -1.4 1/s (Delta(0) = sqrt(10) m)
-    ilos_gate_m=5.0,  # m
+    ilos_gate_m=1.0,  # m
     source=(
         "ArduPilot libraries/SITL/SIM_Sailboat.cpp (motorboat frame), reduced to eq. (2) with "
         "a rudder as commented in usv_companion/vessel.py"
@@ -360,7 +377,7 @@ ARDUPILOT_MOTORBOAT_SKID = VesselModel(
     ki_u=4.0,  # 1/s^2
     ki_r=4.0,  # 1/s^3
     ilos_kappa=0.5,  # -
-    ilos_gate_m=5.0,  # m
+    ilos_gate_m=1.0,  # m
     source=(
         "ArduPilot libraries/SITL/SIM_Sailboat.cpp (motorboat-skid frame, rover-skid.parm), "
         "reduced to eq. (2) with twin thrusters as commented in usv_companion/vessel.py"
