@@ -213,3 +213,30 @@ def test_the_rudder_speed_exponent_is_checked_and_shapes_the_moment():
 
     _, tau_r = saturate(b, 0.0, 1e9, u=2.0)
     assert tau_r == pytest.approx(b.rudder_moment_coeff * 2.0)
+
+
+@pytest.mark.loopback
+def test_the_current_observer_stays_off_on_a_profile_with_integral_action(tmp_path: Path):
+    """issue 12: on ArduPilot's motorboat the observer reported 3.0 m/s for a 0.4 m/s tide (it
+    learns model mismatch as a current). A profile with integral action says its model is not
+    exact: the observer stays off, and the log says why."""
+
+    async def scenario(rig: FakeRig) -> None:
+        await rig.wait_engaged()
+        assert rig.daemon.observer is None
+        assert "current observer stays off: profile 'ardupilot-motorboat'" in rig.log()
+
+    run_fake(
+        _mission(tmp_path),
+        scenario,
+        auto_engage=True,
+        vessel="ardupilot-motorboat",
+        current_observer=True,
+    )
+
+    async def exact(rig: FakeRig) -> None:  # the paper's profile (no integrals) keeps it
+        await rig.wait_engaged()
+        assert rig.daemon.observer is not None
+        assert "current observer stays off" not in rig.log()
+
+    run_fake(_mission(tmp_path), exact, auto_engage=True, current_observer=True)

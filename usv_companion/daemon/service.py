@@ -197,6 +197,14 @@ class Daemon:
         # --current-observer: stepped once per control tick from the state the law sees and
         # the thrust actually sent, as the batch simulator steps it (usv_companion.batch)
         self.observer = CurrentObserver() if settings.current_observer else None
+        # issue 12: on a hull whose model is known to be wrong (the profile carries integral
+        # action for that reason) the observer learns the mismatch as a current (3.0 m/s
+        # reported for a 0.4 m/s tide on ArduPilot); the integrals take up a steady current
+        self._observer_off = self.observer is not None and (
+            vessel.integral or vessel.ilos_kappa > 0.0
+        )
+        if self._observer_off:
+            self.observer = None
         self.observer_state: tuple[float, ...] = ()
         self.k_g = 0.0
         self.blocker: str | None = "start-up checks not done"
@@ -347,6 +355,14 @@ class Daemon:
             self.cfg.sysid,
             self.cfg.telemetry_timeout,
         )
+        if self._observer_off:
+            log.warning(
+                "current observer stays off: profile %r has integral action, i.e. its model "
+                "is not exact, and the observer would take the model's mismatch for a current "
+                "(the vehicle reports no speed through the water to check it against); the "
+                "integrals take up a steady current instead",
+                self.vessel.name,
+            )
         if self.link.local_address is not None:
             host, port = self.link.local_address
             log.info("link: local address %s:%d", host, port)
