@@ -240,3 +240,19 @@ def test_the_current_observer_stays_off_on_a_profile_with_integral_action(tmp_pa
         assert "current observer stays off" not in rig.log()
 
     run_fake(_mission(tmp_path), exact, auto_engage=True, current_observer=True)
+
+
+def test_the_skid_profile_fits_the_skid_frame_and_sim_sailboats_turn_at_its_design_speed():
+    """motorboat-skid (rover-skid.parm: SERVO1/3 = 73/74) with ArduPilot's skid mixer: the SIM
+    turns at r = 2 u sin(35 s deg) / (1.8 sin 35 deg) with s = left - right = 2 steer."""
+    from usv_companion.vessel import ARDUPILOT_MOTORBOAT_SKID as skid
+
+    assert skid.propulsion == "skid" and skid.ilos_kappa > 0.0 and skid.integral
+    u0, steer = 1.5, 0.1  # the design speed (m/s), a small steer
+    tau = allocation.denormalise(skid, 0.25, steer)  # unsaturated mix
+    r_model = tau.tau_r / skid.d33
+    s = 2.0 * steer
+    r_sim = 2.0 * u0 * math.sin(math.radians(35 * s)) / (1.8 * math.sin(math.radians(35)))
+    assert r_model == pytest.approx(r_sim, rel=0.03)
+    assert tau.tau_u == pytest.approx(0.25 * 50.0)  # SIM: 50 (left + right) / 2
+    assert abs((skid.m11 - skid.m22) * 5.0 * 0.05) / skid.d33 < 0.005  # Munk of v = -0.05

@@ -345,12 +345,13 @@ ARDUPILOT_MOTORBOAT = VesselModel(
 # k = 1.11-1.18 1/m.
 #   thrusters: each pushes 25 N at +-1 (50 N for both: the SIM's full throttle), either way.
 #   yaw:  m33 r_dot = -d33 r + tau_r, tau_r = 2 F y steer: steady r = 2 F y steer / d33. A skid
-#        allocation cannot follow the SIM's r ~ u, so the model matches it at u0 = 2.5 m/s,
-#        the middle of the shipped missions' 1-5 m/s: d33 = F y / (k u0) with k = 1.15 1/m;
-#        the yaw gain is then u / u0 of the model's (0.4-2 over 1-5 m/s). With m33 = 0.05 d33
-#        and k3 = 20 the law's yaw step is dead-beat on the model (tau_r / d33 = r + 0.05
-#        r_dot_cmd), so that gain error only scales the heading loop (rate 0.4-2 1/s), it
-#        does not destabilise it; ki_r takes up the steady part.
+#        allocation cannot follow the SIM's r ~ u, so the model matches it at u0 = 1.5 m/s:
+#        d33 = F y / (k u0) with k = 1.15 1/m; the yaw gain is then u / u0 of the model's
+#        (0.67-3.3 over the shipped missions' 1-5 m/s). With m33 = 0.05 d33 and k3 = 20 the
+#        law's yaw step is dead-beat on the model (tau_r / d33 = r + 0.05 r_dot_cmd), so that
+#        gain error only scales the heading loop (rate 0.67-3.3 1/s), it does not destabilise
+#        it; ki_r takes up the steady part. Measured on tight-corners at 1 m/s (manual-rc):
+#        u0 = 2.5 m/s gave y_e RMS 0.29 m (max 0.69), u0 = 1.5 m/s 0.092 m (max 0.23).
 #   The lever arm y is a scale, as d33 for the rudder profile: y = 50 m makes the Munk moment
 #        of a reported v = -0.05 m/s negligible (0.005 rad/s).
 #   surge and sway as the rudder profile (same hull in the SIM).
@@ -358,10 +359,10 @@ ARDUPILOT_MOTORBOAT_SKID = VesselModel(
     name="ardupilot-motorboat-skid",
     m11=1.0,  # kg (assumed)
     m22=10.0,  # kg
-    m33=0.05 * 25.0 * 50.0 / (1.15 * 2.5),  # kg m^2, d33 x 0.05 s
+    m33=0.05 * 25.0 * 50.0 / (1.15 * 1.5),  # kg m^2, d33 x 0.05 s
     d11=2.5,  # N s/m, secant of 0.5 u|u| at 5 m/s
     d22=1.0,  # N s/m
-    d33=25.0 * 50.0 / (1.15 * 2.5),  # N m s, 434.8: F y / (k u0)
+    d33=25.0 * 50.0 / (1.15 * 1.5),  # N m s, 724.6: F y / (k u0)
     tau_u_max=50.0,  # N, 2 x 25
     tau_u_min=-50.0,  # N
     tau_r_max=2.0 * 25.0 * 50.0,  # N m, (F_fwd + F_rev) y
