@@ -45,6 +45,7 @@ from .guidance import (
     los_acceleration,
     los_rates,
     los_terms,
+    with_integral,
 )
 from .ops import Ops, ScalarOps
 from .paths import Path, PathSample
@@ -75,7 +76,10 @@ def initial_law_state(vessel: VesselModel, guidance: LookAhead) -> tuple[float, 
 
 
 def reset_integrators(vessel: VesselModel, z: tuple[Any, ...]) -> tuple[Any, ...]:
-    """``z`` with the integral states set to 0 (on engage and on takeover)."""
+    """``z`` with the integral states set to 0 (on engage and on takeover); with the profile's
+    cross-track integral (``ilos_kappa`` > 0) the guidance states too."""
+    if vessel.ilos_kappa > 0.0:
+        return tuple(0.0 * zi for zi in z)
     if not vessel.integral:
         return z
     return (*z[: len(z) - len(INTEGRAL_STATES)], 0.0 * z[-2], 0.0 * z[-1])
@@ -86,11 +90,13 @@ def saturate(
 ) -> tuple[Any, Any]:
     """Clip the commands to the vessel's box limits (None means unbounded).
 
-    A ``rudder`` profile with the surge speed ``u`` (m/s) also limits |tau_r| to c u^2, the
-    rudder's moment at full steer (R1 of :mod:`usv_companion.allocation`).
+    A ``rudder`` profile with the surge speed ``u`` (m/s) also limits |tau_r| to c u^2 (c |u|^n
+    with its ``rudder_speed_exponent`` n), the rudder's moment at full steer (R1 of
+    :mod:`usv_companion.allocation`).
     """
     if vessel.propulsion == "rudder" and u is not None:
-        lim = vessel.rudder_moment_coeff * u * u
+        n = vessel.rudder_speed_exponent  # c |u|^n; n = 2 is the u^2 of (R1)
+        lim = vessel.rudder_moment_coeff * (u * u if n == 2.0 else (u * u) ** (0.5 * n))
         tau_r = ops.maximum(ops.minimum(tau_r, lim), -lim)
     if vessel.tau_u_max is not None:
         tau_u = ops.minimum(tau_u, vessel.tau_u_max)
@@ -307,6 +313,7 @@ class Controller:
                 raise ValueError(f"desired speed u_d must be in (0, 50) m/s, got {u_d!r}")
             speed = float(u_d)
             u_d = lambda s: speed  # noqa: E731
+        guidance = with_integral(guidance, vessel.ilos_kappa, vessel.ilos_gate_m)  # the profile's
         self.vessel = vessel
         self.path = path
         self.guidance = guidance
