@@ -57,7 +57,9 @@ def test_a_non_physical_regression_start_of_the_rudder_falls_back_to_the_prior()
     start = idf.equation_error_start(
         rec, ARDUPILOT_MOTORBOAT, "rudder", "linear", NO_SIDESLIP_NO_YAW_INERTIA, None
     )
-    assert start["c_r"] == pytest.approx(ARDUPILOT_MOTORBOAT.rudder_moment_coeff, rel=1e-6)
+    # the prior's rudder gain per unit of yaw inertia, carried to the fixed m33
+    prior_gain = ARDUPILOT_MOTORBOAT.rudder_moment_coeff / ARDUPILOT_MOTORBOAT.m33
+    assert start["c_r"] == pytest.approx(prior_gain * NO_SIDESLIP_NO_YAW_INERTIA["m33"], rel=1e-6)
     res = idf.fit(rec, ARDUPILOT_MOTORBOAT, "rudder", "quadratic", fixed=NO_SIDESLIP_NO_YAW_INERTIA)
     p = res.model.params
     u = 4.5  # m/s; the SITL turns at 2 u sin(17.5 deg) / (1.8 m sin 35 deg) at half rudder
