@@ -75,6 +75,7 @@ LONGEST = frozenset(
     {
         "test_ardupilot_sitl.py::test_daemon_follows_the_line_on_ardupilot",
         "test_ardupilot_sitl.py::test_the_case2_line_on_the_motorboat_with_its_rudder_profile",
+        "test_identify_ardupilot.py::test_live_identification_on_the_ardupilot_motorboat",
     }
 )
 
