@@ -6,7 +6,7 @@ with the measured navigation state and gets the motor outputs back.
 
 Behaviour mirrored from ArduPilot (files are in the ArduPilot/ardupilot repository):
 
-* Modes: Rover's custom mode numbers, taken from ``pymavlink.mavutil.mode_mapping_rover`` (the one
+* Modes: Rover's custom mode numbers, taken from the dialect's ``ROVER_MODE`` enum (the one
   source of mode numbers in this project). The SITL implements MANUAL, HOLD and GUIDED; asking
   for another Rover mode fails as a mode change that the vehicle refuses (MAV_RESULT_FAILED,
   ``GCS_Common.cpp`` ``_set_mode_common``).
@@ -46,15 +46,32 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from usv_companion import allocation
 from usv_companion.vessel import VesselModel
 
-# --- mode numbers: one source, pymavlink's table ------------------------------------------------
+# --- mode numbers: one source, the dialect's ROVER_MODE enum --------------------------------------
 
-MODE_NUMBERS: dict[str, int] = {name: num for num, name in mavutil.mode_mapping_rover.items()}
-MODE_NAMES: dict[int, str] = dict(mavutil.mode_mapping_rover)
+
+def _rover_mode_names() -> dict[int, str]:
+    """Rover's mode numbers and names, as ``pymavlink.mavutil.mode_mapping_rover`` gives them
+    (tests/test_sitl_units.py checks they are equal). They are read from the dialect rather than
+    from mavutil, whose import loads every dialect (about 0.1 s of CPU per usv-sitl start).
+    mavutil spells mode 16 INITIALISING, and still names mode 2, LEARNING, which Rover
+    dropped (``Rover/mode.h`` ``Mode::Number``) and the dialect no longer lists."""
+    names = {
+        num: entry.name.removeprefix("ROVER_MODE_")
+        for num, entry in mavlink.enums["ROVER_MODE"].items()
+        if not entry.name.endswith("_ENUM_END")
+    }
+    names[mavlink.ROVER_MODE_INITIALIZING] = "INITIALISING"
+    names[2] = "LEARNING"
+    return dict(sorted(names.items()))
+
+
+MODE_NAMES: dict[int, str] = _rover_mode_names()
+MODE_NUMBERS: dict[str, int] = {name: num for num, name in MODE_NAMES.items()}
 MANUAL = MODE_NUMBERS["MANUAL"]
 HOLD = MODE_NUMBERS["HOLD"]
 GUIDED = MODE_NUMBERS["GUIDED"]

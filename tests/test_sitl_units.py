@@ -8,7 +8,17 @@ import random
 import pytest
 
 from sitl import environment as env
-from sitl.autopilot import GUIDED, HOLD, MANUAL, Autopilot, NavInput, ParamStore, default_params
+from sitl.autopilot import (
+    GUIDED,
+    HOLD,
+    MANUAL,
+    MODE_NAMES,
+    MODE_NUMBERS,
+    Autopilot,
+    NavInput,
+    ParamStore,
+    default_params,
+)
 from sitl.plant import Plant
 from usv_companion.vessel import CYBERSHIP2_PAPER, OTTER
 
@@ -143,6 +153,8 @@ def test_mode_numbers_come_from_pymavlink() -> None:
 
     assert (MANUAL, HOLD, GUIDED) == (0, 4, 15)
     assert mavutil.mode_mapping_rover[GUIDED] == "GUIDED"
+    assert mavutil.mode_mapping_rover == MODE_NAMES
+    assert {name: num for num, name in mavutil.mode_mapping_rover.items()} == MODE_NUMBERS
 
 
 # --- environment -------------------------------------------------------------------------------
