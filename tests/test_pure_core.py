@@ -1,10 +1,16 @@
 """The pure core imports no asyncio, sockets, pymavlink or yaml (checked in a fresh interpreter,
-so that nothing another test imported hides a dependency)."""
+so that nothing another test imported hides a dependency).
+
+Each module is imported in a process of its own, forked from one fresh interpreter that has
+imported only json, os, sys and numpy (which every pure module needs, and which imports none of
+the forbidden packages: the forking interpreter checks that first). Starting an interpreter
+and numpy for each of the modules cost about 0.15 s of CPU each."""
 
 from __future__ import annotations
 
 import ast
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -43,16 +49,54 @@ FORBIDDEN = ("asyncio", "socket", "pymavlink", "yaml")
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
+# Reads module names, one a line, on stdin; for each, forks a child that imports it and prints
+# one JSON line: [name, the forbidden modules then loaded, or null, and the error if it failed].
+_FORK_SERVER = f"""
+import json, os, sys, traceback
+import numpy
+FORBIDDEN = {FORBIDDEN!r}
+def forbidden():
+    return sorted(m for m in sys.modules if m.split(".")[0] in FORBIDDEN)
+assert forbidden() == [], forbidden()
+for line in sys.stdin:
+    name = line.strip()
+    sys.stdout.flush()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            __import__(name)
+            out = [name, forbidden(), None]
+        except BaseException:
+            out = [name, None, traceback.format_exc()]
+        sys.stdout.write(json.dumps(out) + "\\n")
+        sys.stdout.flush()
+        os._exit(0)
+    os.waitpid(pid, 0)
+"""
+
+
+@pytest.fixture(scope="module")
+def imported_alone() -> dict[str, list]:  # type: ignore[type-arg]
+    """Per pure module: [forbidden modules loaded by importing it alone, error or None]."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    done = subprocess.run(
+        [sys.executable, "-c", _FORK_SERVER],
+        input="".join(f"{m}\n" for m in PURE),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+        env=env,
+    )
+    rows = [json.loads(line) for line in done.stdout.splitlines()]
+    return {name: [bad, err] for name, bad, err in rows}
+
+
 @pytest.mark.parametrize("module", PURE)
-def test_pure_module_imports_no_io(module: str) -> None:
-    code = (
-        f"import json, sys; import {module}; "
-        f"print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r})))"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
-    )
-    assert json.loads(out.stdout) == []
+def test_pure_module_imports_no_io(module: str, imported_alone: dict[str, list]) -> None:  # type: ignore[type-arg]
+    bad, err = imported_alone[module]
+    assert err is None, err
+    assert bad == []
 
 
 def _imported_modules(path: pathlib.Path) -> set[str]:
