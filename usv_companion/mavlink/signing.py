@@ -22,13 +22,13 @@ MAVLink signing spec (mavlink.io, "Message signing") asks:
 
 from __future__ import annotations
 
-import asyncio
 import base64
 import binascii
 import contextlib
 import logging
 import os
 import re
+import sys
 import threading
 import time
 from collections import Counter
@@ -174,6 +174,11 @@ class TimestampStore:
 
 
 def _in_event_loop() -> bool:
+    # No loop can run before asyncio is imported: looked up, not imported, so that usv-sitl
+    # (which signs from threads) does not load asyncio for this alone (~0.02 s of CPU a start).
+    asyncio = sys.modules.get("asyncio")
+    if asyncio is None:
+        return False
     try:
         asyncio.get_running_loop()
     except RuntimeError:
