@@ -22,8 +22,8 @@ from usv_companion.mavlink.setpoints import (
 )
 from usv_companion.mavlink.telemetry import BootClock, Telemetry
 from usv_companion.mission.geodesy import LocalFrame
-from usv_companion.predict import InputHistory, predict, predict_kinematic
-from usv_companion.vessel import CYBERSHIP2_PAPER, OTTER
+from usv_companion.predict import InputHistory, predict, predict_kinematic, predict_model
+from usv_companion.vessel import ARDUPILOT_MOTORBOAT, CYBERSHIP2_PAPER, OTTER
 
 ORIGIN = (63.4389, 10.3990)
 FRAME = LocalFrame(*ORIGIN)
@@ -307,6 +307,20 @@ def test_model_prediction_matches_the_plant_under_the_recorded_inputs() -> None:
     got = predict(VesselState(*st0), 10.005, 10.045, v, hist)
     for a, b in zip(got.as_tuple(), end, strict=True):
         assert a == pytest.approx(b, abs=1e-7)
+
+
+def test_an_approximate_profile_is_predicted_kinematically_even_with_its_inputs() -> None:
+    # ArduPilot's motorboat at 1 m/s: the profile's d11 (the secant at 5 m/s) against the
+    # 0.8 N the daemon sent would predict -1.7 m/s^2, a u read 0.07 m/s low 40 ms later
+    v = ARDUPILOT_MOTORBOAT
+    assert v.approximate and not CYBERSHIP2_PAPER.approximate
+    hist = InputHistory()
+    hist.record(10.0, 0.8, 0.0)
+    st = VesselState(0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    got = predict(st, 10.005, 10.045, v, hist)
+    assert got == predict_kinematic(st, 10.045 - 10.005)
+    bare = predict_model(st, v, hist.segments(10.005, 10.045))
+    assert bare.u < 0.95  # what the law would have been fed
 
 
 def test_without_inputs_the_pose_turns_at_constant_rate_exactly() -> None:

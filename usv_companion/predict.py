@@ -12,8 +12,10 @@ good state from its sample time t0 to the control instant t1 before the law sees
 
       eta_dot = R(psi) nu,    M nu_dot + C(nu) nu + D nu = tau                         (1)-(2)
 
-* Without them (``guided-rate``: the autopilot's own loops make tau), the body velocities are
-  held and the pose follows exactly, turning at constant r (a constant-turn-rate model)::
+* Without them (``guided-rate``: the autopilot's own loops make tau), or on a profile that
+  declares its model approximate (integral action: :attr:`VesselModel.approximate`), the body
+  velocities are held and the pose follows exactly, turning at constant r (a constant-turn-rate
+  model)::
 
       psi(t) = psi0 + r t
       x(t)   = x0 + (u (sin psi(t) - sin psi0) + v (cos psi(t) - cos psi0)) / r
@@ -23,6 +25,14 @@ The state's velocities are over ground; with a current the model's damping acts 
 relative to the water, so the model prediction is slightly off in a current (by d11 V_c / m11
 in surge acceleration). Over the tens of milliseconds it bridges that is small, and the next
 sample corrects it.
+
+Why not the model on an approximate profile: its integral action takes up the model's
+mismatch in the law, but the prediction would integrate the bare model. On ArduPilot's
+motorboat at 1 m/s the profile's damping (d11 = 2.5 N s/m, the secant at 5 m/s) against the
+0.8 N actually sent predicts -1.7 m/s^2: over the 20-40 ms bridged, u read 0.03-0.07 m/s low,
+and the law held the predicted u at 1.00 m/s while the boat ran 1.03-1.05 m/s over ground
+(benchmarks/results/ardupilot.md, tight-corners and harbour-tour in manual-rc; guided-rate,
+which already held the velocities, ran 0.99-1.00).
 
 The horizon is capped at ``MAX_HORIZON_S``: beyond it the daemon is in failsafe anyway.
 
@@ -147,14 +157,15 @@ def predict(
 ) -> VesselState:
     """The state sampled at ``t0`` carried to ``t1`` (see the module docstring).
 
-    Uses the model when ``vessel`` and ``inputs`` are given and the inputs cover [t0, t1];
+    Uses the model when ``vessel`` and ``inputs`` are given, the inputs cover [t0, t1] and
+    the profile does not declare its model approximate (:attr:`VesselModel.approximate`);
     otherwise constant body velocities. ``t1 <= t0`` returns the state unchanged.
     """
     dt = min(t1 - t0, max_horizon)
     if not dt > 0.0:
         return state
     t1 = t0 + dt
-    if vessel is not None and inputs is not None:
+    if vessel is not None and inputs is not None and not vessel.approximate:
         segs = inputs.segments(t0, t1)
         if segs is not None:
             return predict_model(state, vessel, segs)

@@ -123,6 +123,15 @@ class VesselModel:
         return self.ki_u > 0.0 or self.ki_r > 0.0
 
     @property
+    def approximate(self) -> bool:
+        """True when the profile declares its model approximate: it carries integral action
+        (ki_u, ki_r or ilos_kappa positive), which is there to take up the model's mismatch.
+        The daemon then uses the model in the law only: it predicts the state to the control
+        instant kinematically (:mod:`usv_companion.predict`) and keeps the current observer
+        off (it would learn the mismatch as a current)."""
+        return self.integral or self.ilos_kappa > 0.0
+
+    @property
     def saturates(self) -> bool:
         """True when the profile has actuator limits."""
         return any(v is not None for v in (self.tau_u_max, self.tau_u_min, self.tau_r_max))

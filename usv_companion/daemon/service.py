@@ -203,9 +203,7 @@ class Daemon:
         # issue 12: on a hull whose model is known to be wrong (the profile carries integral
         # action for that reason) the observer learns the mismatch as a current (3.0 m/s
         # reported for a 0.4 m/s tide on ArduPilot); the integrals take up a steady current
-        self._observer_off = self.observer is not None and (
-            vessel.integral or vessel.ilos_kappa > 0.0
-        )
+        self._observer_off = self.observer is not None and vessel.approximate
         if self._observer_off:
             self.observer = None
         self.observer_state: tuple[float, ...] = ()
