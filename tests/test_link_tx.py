@@ -23,6 +23,7 @@ from usv_companion.mavlink.link import TX_BUFFER_MAX, Endpoint, Link, mavlink2
 pytestmark = pytest.mark.loopback
 
 MAX_MESSAGES = 200_000  # bound on the fill loops (a pty buffer is tens of kB)
+LATE_PTY_ROOM = 8192  # bytes: more than n_tty's 4 kB read buffer can free after the fill
 
 
 @contextmanager
@@ -155,7 +156,12 @@ def test_drop_oldest_keeps_newest_in_queue_then_drains_on_close() -> None:
 def test_close_drain_is_bounded_when_the_port_takes_nothing() -> None:
     async def scenario(name: str) -> tuple[float, Link]:
         link, i = await open_filled_link(name)
-        assert link.send(marker(i))
+        # queue more than the pty can still take late: its line discipline moves up to a 4 kB
+        # read buffer on from a work queue, which on a loaded machine runs during the drain
+        # and made room for a one-frame queue (seen: nothing lost at close)
+        while link.tx_queued_bytes < LATE_PTY_ROOM and i < MAX_MESSAGES:
+            assert link.send(marker(i))
+            i += 1
         t0 = time.monotonic()
         link.close(drain_s=0.2)
         return time.monotonic() - t0, link
