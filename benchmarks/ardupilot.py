@@ -53,6 +53,15 @@ kept from the JSON, each with the code revision it was run on, so one case can b
         --output manual-rc                     # one case, ~2.5 min
     .venv/bin/python benchmarks/ardupilot.py --jobs 3   # the whole matrix
 
+A profile file in place of a frame's built-in profile (an identified or tuned one, issue 13),
+and a mission file in place of a shipped mission (tuned gains are the mission's ``control:``
+and ``guidance:``), make a variant of the cases: ``--tag`` names it (the id gets ``/TAG``, the
+table's frame cell ``FRAME [TAG]``). Write those rows to their own file::
+
+    .venv/bin/python benchmarks/ardupilot.py --mission paper-case2-line --output manual-rc \
+        --vessel motorboat=benchmarks/results/ardupilot-motorboat-identified.yaml \
+        --tag identified --out benchmarks/results/ardupilot-identified.md
+
 Needs ARDUPILOT_SITL (default ../shared/ardupilot when it exists) and ``unshare -n``.
 """
 
@@ -328,17 +337,25 @@ class Case:
     frame: str
     output: str  # manual-rc, guided-rate or auto
     env: str = "calm"
+    vessel: str | None = None  # a profile file in place of PROFILE_FOR_FRAME's (--vessel)
+    mission_path: str | None = None  # a mission file in place of missions/NAME.yaml
+    variant: str = ""  # names the two above (--tag); part of the id
 
     @property
     def id(self) -> str:
-        return f"{self.mission}/{self.frame}/{self.output}/{self.env}"
+        base = f"{self.mission}/{self.frame}/{self.output}/{self.env}"
+        return f"{base}/{self.variant}" if self.variant else base
 
     @property
     def profile(self) -> str | None:
-        return None if self.output == "auto" else PROFILE_FOR_FRAME[self.frame]
+        if self.output == "auto":
+            return None
+        return self.vessel or PROFILE_FOR_FRAME[self.frame]
 
     @property
     def mission_file(self) -> FsPath:
+        if self.mission_path:
+            return FsPath(self.mission_path).resolve()
         return REPO / "missions" / f"{self.mission}.yaml"
 
 
@@ -770,7 +787,8 @@ def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(rows, key=_order):
-        head = f"| {r['mission']} | {r['env']} | {r['frame']} | {r['output']} |"
+        frame = f"{r['frame']} [{r['variant']}]" if r.get("variant") else r["frame"]
+        head = f"| {r['mission']} | {r['env']} | {frame} | {r['output']} |"
         if r.get("status") != "ok":
             error = str(r.get("error", "")).replace("|", "\\|").replace("\n", " ")
             lines.append(f"{head} {r.get('status')}: {error} |" + " |" * 9)
@@ -975,6 +993,9 @@ def _csv(kind: Sequence[str]) -> Callable[[str], list[str]]:
     return parse
 
 
+DEFAULT_OUT = REPO / "benchmarks" / "results" / "ardupilot.md"
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description="The daemon (manual-rc, guided-rate) and ArduPilot AUTO on ArduPilot Rover "
@@ -986,7 +1007,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--env", type=_csv(ENVS), help="environments (comma list; default all)")
     p.add_argument("--jobs", type=int, default=3, help="cases in parallel (default 3)")
     p.add_argument(
-        "--out", type=FsPath, default=REPO / "benchmarks" / "results" / "ardupilot.md",
+        "--out", type=FsPath, default=DEFAULT_OUT,
         help="markdown results (and .json beside it); rows of other cases already in the "
         "JSON are kept (default benchmarks/results/ardupilot.md)",
     )  # fmt: skip
@@ -1008,6 +1029,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--plot", type=FsPath, metavar="DIR",
         help="a figure per case (PNG: path and track, y_e over time; needs matplotlib)",
     )  # fmt: skip
+    p.add_argument(
+        "--vessel", action="append", default=[], metavar="FRAME=PROFILE.yaml",
+        help="fly FRAME with this profile file instead of its built-in one (repeatable); "
+        "needs --tag and an --out of its own",
+    )  # fmt: skip
+    p.add_argument(
+        "--mission-file", action="append", default=[], metavar="MISSION=FILE.yaml",
+        help="fly MISSION from this file (e.g. with tuned gains) instead of missions/; "
+        "needs --tag",
+    )  # fmt: skip
+    p.add_argument("--tag", default="", help="name of the --vessel/--mission-file variant")
     p.add_argument("--list", action="store_true", help="list the selected cases and exit")
     p.add_argument(
         "--render", action="store_true", help="only rewrite --out from the JSON beside it"
@@ -1015,7 +1047,45 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
+    args.vessel = _pairs(p, args.vessel, FRAMES, "--vessel")
+    args.mission_file = _pairs(p, args.mission_file, MISSIONS, "--mission-file")
+    if (args.vessel or args.mission_file) and not args.tag:
+        p.error("--vessel and --mission-file need --tag (the variant's name in the ids)")
+    if (args.vessel or args.mission_file) and args.out.resolve() == DEFAULT_OUT:
+        p.error(f"--vessel/--mission-file rows go to an --out of their own, not {DEFAULT_OUT.name}")
     return args
+
+
+def _pairs(
+    p: argparse.ArgumentParser, items: Sequence[str], keys: Sequence[str], flag: str
+) -> dict[str, str]:
+    """``KEY=FILE`` items to a mapping; the key one of ``keys``, the file existing."""
+    out: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in keys:
+            p.error(f"{flag} {item!r}: expected KEY=FILE with KEY one of {', '.join(keys)}")
+        if not FsPath(value).is_file():
+            p.error(f"{flag} {item!r}: no such file {value!r}")
+        out[key] = str(FsPath(value).resolve())
+    return out
+
+
+def with_variant(
+    cases: Sequence[Case], vessels: dict[str, str], missions: dict[str, str], tag: str
+) -> list[Case]:
+    """``cases`` flown with the profile files of ``vessels`` (by frame) and the mission files
+    of ``missions`` (by mission), as the variant ``tag``; the cases no file applies to are
+    dropped (they would repeat the plain rows)."""
+    from dataclasses import replace
+
+    out = []
+    for c in cases:
+        v, m = vessels.get(c.frame), missions.get(c.mission)
+        if tag and v is None and m is None:
+            continue
+        out.append(replace(c, vessel=v, mission_path=m, variant=tag))
+    return out
 
 
 def _default_sitl() -> None:
@@ -1043,6 +1113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     global REVISION
     args = parse_args(argv)
     cases = select_cases(all_cases(), args.mission, args.frame, args.output, args.env)
+    if args.tag:
+        cases = with_variant(cases, args.vessel, args.mission_file, args.tag)
     if not cases:
         print("no case matches the filters", file=sys.stderr)
         return 2

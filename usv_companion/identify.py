@@ -18,11 +18,20 @@ through a first-order actuator lag and an actuator map::
                      tau_u = F_l + F_r,  tau_r = (F_l - F_r) y                          (I3a)
     steer-throttle:  tau_u = a_thr F_fwd (a_thr >= 0), a_thr F_rev (a_thr < 0);
                      tau_r = K_r a_steer                                               (I3b)
-    rudder:          tau_u as steer-throttle;  tau_r = c_r u |u| a_steer               (I3c)
+    rudder:          tau_u as steer-throttle;  tau_r = c_r sign(u) |u|^n_r a_steer      (I3c)
 
-(I3c) is a rudder in the propeller race: its lift grows with u^2, is nil at rest, and the
-moment reverses astern (u |u| < 0). The skid lag acts on the motor outputs, as the SITL's
+(I3c) is a rudder in the propeller race: its lift grows with u^2 (n_r = 2, the default, held
+unless the fit is asked to free it), is nil at rest, and the moment reverses astern. A boat
+whose turn rate grows only as u (ArduPilot's SITL, which turns on a fixed circle: n_r = 1) is
+fitted with n_r free in [1, 2] (``fit_exponent``) or fixed (``fixed={"n_r": 1}``; the profile
+field is ``rudder_speed_exponent``). The skid lag acts on the motor outputs, as the SITL's
 servos do.
+
+**No sideslip.** A hull that does not slip sideways in turns (ArduPilot's SITL; a boat on a
+keel) leaves a v in the log that the centripetal excitation u r does not explain: only the
+estimator's noise and bias. :func:`sideslip_r2` measures how much of v the lagged u r
+explains; below ``NO_SIDESLIP_R2`` the profile gets the soft sway of
+:func:`no_sideslip_fields` (S1), so the law does not read a sway dynamics into that bias.
 
 **Scale.** (I1)-(I3) are homogeneous: multiplying every mass, damping and thrust by the same
 factor leaves the velocities unchanged, so a log determines the parameters only up to one
@@ -69,8 +78,12 @@ QUADRATIC = ("d11q", "d22q", "d33q")
 ACTUATOR: dict[str, tuple[str, ...]] = {
     "skid": ("F_fwd", "F_rev", "y"),
     "steer-throttle": ("F_fwd", "F_rev", "K_r"),
-    "rudder": ("F_fwd", "F_rev", "c_r"),
+    "rudder": ("F_fwd", "F_rev", "c_r", "n_r"),
 }
+EXPONENT = "n_r"  # rudder speed exponent of (I3c)
+ALIASES = {"rudder_speed_exponent": EXPONENT}  # profile field names accepted by ``fixed``
+EXPONENT_BOUNDS = (1.0, 2.0)  # n_r searched in this range (the profile schema's) (-)
+EXPONENT_DEFAULT = 2.0  # n_r held here unless fitted or fixed: a rudder's lift ~ u^2 (-)
 LAG = "T_a"
 UNITS = {
     "m11": "kg",
@@ -86,7 +99,8 @@ UNITS = {
     "F_rev": "N",
     "y": "m",
     "K_r": "N m",
-    "c_r": "N m s^2/m^2",
+    "c_r": "N m (s/m)^n_r",
+    "n_r": "-",
     "T_a": "s",
 }
 LAG_BOUNDS_S = (1e-3, 5.0)  # actuator lag searched in this range (s)
@@ -214,7 +228,8 @@ def actuator_forces(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(I2)-(I3) on the whole log: (tau_u, tau_r0, steer_u2) per sample.
 
-    The yaw moment is ``tau_r0 + c_r u|u| steer_u2`` (the second term only for a rudder).
+    The yaw moment is ``tau_r0 + steer_u2 sign(u)|u|^n_r`` (the second term only for a
+    rudder; steer_u2 is c_r a_steer).
     """
     p = model.params
     lag = p[LAG]
@@ -241,15 +256,23 @@ def _accel(
     tau_u: np.ndarray,
     tau_r0: np.ndarray,
     k_rud: np.ndarray,
+    n_r: float = EXPONENT_DEFAULT,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(I1): body accelerations, vectorised over segments."""
     m11, m22, m33, d11, d22, d33, q11, q22, q33 = hull
-    tau_r = tau_r0 + k_rud * u * np.abs(u)
+    tau_r = tau_r0 + k_rud * rudder_speed_term(u, n_r)
     return (
         (m22 * v * r - (d11 + q11 * np.abs(u)) * u + tau_u) / m11,
         (-m11 * u * r - (d22 + q22 * np.abs(v)) * v) / m22,
         ((m11 - m22) * u * v - (d33 + q33 * np.abs(r)) * r + tau_r) / m33,
     )
+
+
+def rudder_speed_term(u: np.ndarray, n_r: float) -> np.ndarray:
+    """sign(u) |u|^n_r of (I3c) (u |u| exactly for n_r = 2)."""
+    if n_r == 2.0:
+        return u * np.abs(u)
+    return np.sign(u) * np.abs(u) ** n_r
 
 
 def _hull(model: Model) -> tuple[float, ...]:
@@ -326,6 +349,7 @@ def simulate_segments(
         model, record.throttle, record.steering, record.dt
     )
     hull = _hull(model)
+    n_r = float(model.params.get(EXPONENT, EXPONENT_DEFAULT))
     u0, v0, r0 = initial_states(record)
     u, v, r = u0[starts].copy(), v0[starts].copy(), r0[starts].copy()
     out = np.empty((3, len(starts), horizon))
@@ -335,14 +359,14 @@ def simulate_segments(
         idx = starts + k
         tu, tr, kr = tau_u[idx], tau_r0[idx], k_rud[idx]
         for _ in range(substeps):
-            a1 = _accel(hull, u, v, r, tu, tr, kr)
+            a1 = _accel(hull, u, v, r, tu, tr, kr, n_r)
             a2 = _accel(
-                hull, u + 0.5 * h * a1[0], v + 0.5 * h * a1[1], r + 0.5 * h * a1[2], tu, tr, kr
+                hull, u + 0.5 * h * a1[0], v + 0.5 * h * a1[1], r + 0.5 * h * a1[2], tu, tr, kr, n_r
             )
             a3 = _accel(
-                hull, u + 0.5 * h * a2[0], v + 0.5 * h * a2[1], r + 0.5 * h * a2[2], tu, tr, kr
+                hull, u + 0.5 * h * a2[0], v + 0.5 * h * a2[1], r + 0.5 * h * a2[2], tu, tr, kr, n_r
             )
-            a4 = _accel(hull, u + h * a3[0], v + h * a3[1], r + h * a3[2], tu, tr, kr)
+            a4 = _accel(hull, u + h * a3[0], v + h * a3[1], r + h * a3[2], tu, tr, kr, n_r)
             u = u + (h / 6.0) * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
             v = v + (h / 6.0) * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
             r = r + (h / 6.0) * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2])
@@ -449,6 +473,7 @@ def initial_params(prior: VesselModel, kind: str, damping: str) -> dict[str, flo
             p["K_r"] = prior.full_scale_tau_r
         else:
             p["c_r"] = prior.full_scale_tau_r / max(prior.max_speed_m_s or 2.0, 0.5) ** 2
+            p[EXPONENT] = EXPONENT_DEFAULT
     p[LAG] = 0.1
     return p
 
@@ -460,6 +485,7 @@ def equation_error_start(
     damping: str,
     fixed: Mapping[str, float],
     asymmetry: float | None,
+    fit_exponent: bool = False,
 ) -> dict[str, float]:
     """A starting point by linear regression of (I1) divided by the masses (equation error).
 
@@ -480,7 +506,13 @@ def equation_error_start(
     )
     ok = record.valid
     best: tuple[float, dict[str, float]] | None = None
-    for lag in (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.8, 1.2):
+    if kind == "rudder" and fit_exponent and EXPONENT not in fixed:
+        exponents: tuple[float, ...] = (1.0, 1.5, 2.0)  # a free n_r: the best of three
+    else:
+        exponents = (float(fixed.get(EXPONENT, EXPONENT_DEFAULT)),)
+    for lag, n_r in (
+        (lag, n) for lag in (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.8, 1.2) for n in exponents
+    ):
         # regressors of the actuators: forward and astern parts, moment parts
         if kind == "skid":
             asym = asymmetry or (
@@ -501,7 +533,7 @@ def equation_error_start(
             at = lag_filter(np.clip(record.throttle, -1, 1), dt, lag)
             a_s = lag_filter(np.clip(record.steering, -1, 1), dt, lag)
             xp, xn = np.clip(at, 0, None), np.clip(at, None, 0)
-            yaw_act = [a_s] if kind == "steer-throttle" else [a_s * u * np.abs(u)]
+            yaw_act = [a_s] if kind == "steer-throttle" else [a_s * rudder_speed_term(u, n_r)]
         quad = damping == "quadratic"
         cols_u = [v * r, -u, xp, xn] + ([-u * np.abs(u)] if quad else [])
         cols_v = [-u * r, -v] + ([-v * np.abs(v)] if quad else [])
@@ -553,15 +585,17 @@ def equation_error_start(
                 p["K_r"] = cr[2] * m33 if cr[2] > 0 else prior_yaw
             else:
                 p["c_r"] = cr[2] * m33 if cr[2] > 0 else prior_yaw
+                p[EXPONENT] = n_r
             best = (rss, p)
     assert best is not None
     p = best[1]
     # the scale: the first fixed parameter that scales
+    unscaled = ("y", LAG, EXPONENT)  # a lever arm, a time, an exponent: not mass-like
     for name, value in fixed.items():
-        if name in p and name not in ("y", LAG) and p[name] > 0:
+        if name in p and name not in unscaled and p[name] > 0:
             k = value / p[name]
             for n in p:
-                if n not in ("y", LAG):
+                if n not in unscaled:
                     p[n] *= k
             break
     # a row of (I1) determines its terms only relative to its inertia (or its damping): when
@@ -608,6 +642,7 @@ def fit(
     *,
     linear: FitResult | None = None,
     both_starts: bool = True,
+    fit_exponent: bool = False,
 ) -> FitResult:
     """Fit (I1)-(I3) to ``record`` by (I4); see the module docstring.
 
@@ -631,6 +666,8 @@ def fit(
         SITL motorboat); the split alone lands elsewhere on other logs (tests/test_identify.py,
         the quadratic rudder boat).
     both_starts : False: the regression's start only (how the two starts are fitted).
+    fit_exponent : rudder only: fit the speed exponent n_r of (I3c) in [1, 2] (default: held
+        at 2, or at ``fixed["n_r"]``; ``fixed`` also takes it as ``rudder_speed_exponent``).
 
     Raises
     ------
@@ -646,7 +683,9 @@ def fit(
             "identify needs scipy: pip install 'usv-companion[identify]'"
         ) from None
     names = model_names(kind, damping)
-    fixed = dict(fixed or {})
+    fixed = {ALIASES.get(k, k): v for k, v in (fixed or {}).items()}
+    if kind == "rudder" and not fit_exponent:
+        fixed.setdefault(EXPONENT, EXPONENT_DEFAULT)
     unknown = sorted(set(fixed) - set(names))
     if unknown:
         raise IdentifyError(
@@ -660,16 +699,22 @@ def fit(
         )
     if start is None and damping == "quadratic" and both_starts:
         args = (record, prior, kind, damping, fixed, horizon_s, holdout, asymmetry)
+        fe = {"fit_exponent": fit_exponent}
         if linear is None:
             lin_names = set(model_names(kind, "linear"))
             lin_fixed = {k: v for k, v in fixed.items() if k in lin_names}
-            linear = fit(record, prior, kind, "linear", lin_fixed, horizon_s, holdout, asymmetry)
-        from_regression = fit(*args, both_starts=False)
-        from_linear = fit(*args, quadratic_start(linear.model, record))
+            linear = fit(
+                record, prior, kind, "linear", lin_fixed, horizon_s, holdout, asymmetry, **fe
+            )
+        from_regression = fit(*args, both_starts=False, **fe)
+        from_linear = fit(*args, quadratic_start(linear.model, record), **fe)
         return min(from_regression, from_linear, key=_selection_key)
+    free0 = [n for n in names if n not in fixed]
     if start is None:
         try:
-            p0 = equation_error_start(record, prior, kind, damping, fixed, asymmetry)
+            p0 = equation_error_start(
+                record, prior, kind, damping, fixed, asymmetry, fit_exponent and EXPONENT in free0
+            )
         except (np.linalg.LinAlgError, ValueError, ZeroDivisionError):
             p0 = initial_params(prior, kind, damping)
     else:
@@ -715,10 +760,17 @@ def fit(
         lo[j] = max(lo[j], math.log(max(LAG_BOUNDS_S[0], LAG_FLOOR_DT * record.dt)))
         hi[j] = min(hi[j], math.log(LAG_BOUNDS_S[1]))
         theta0[j] = min(max(theta0[j], lo[j] + 1e-6), hi[j] - 1e-6)
+    if EXPONENT in free:  # the schema's range, not a box about the start
+        j = free.index(EXPONENT)
+        lo[j], hi[j] = (math.log(b) for b in EXPONENT_BOUNDS)
+        theta0[j] = min(max(theta0[j], lo[j] + 1e-6), hi[j] - 1e-6)
     if horizon_s > 2.0 * WARM_HORIZON_S:
         # a short horizon first: its cost is nearly quadratic in theta far from the optimum
         # (errors have no time to grow), so the long horizon starts in its basin
-        warm = fit(record, prior, kind, damping, fixed, WARM_HORIZON_S, holdout, asymmetry, p0)
+        warm = fit(
+            record, prior, kind, damping, fixed, WARM_HORIZON_S, holdout, asymmetry, p0,
+            fit_exponent=fit_exponent,
+        )  # fmt: skip
         theta0 = np.array([math.log(warm.model.params[nm]) for nm in free])
         theta0 = np.clip(theta0, lo + 1e-9, hi - 1e-9)
     sol = least_squares(
@@ -861,12 +913,27 @@ def linearised_damping(model: Model, record: Record) -> tuple[float, float, floa
     )
 
 
-def profile_fields(model: Model, record: Record, prior: VesselModel, name: str) -> dict[str, Any]:
+def profile_fields(
+    model: Model,
+    record: Record,
+    prior: VesselModel,
+    name: str,
+    *,
+    sway: str = "auto",
+    integral_from: VesselModel | None = None,
+) -> dict[str, Any]:
     """The vessel-profile fields (:class:`usv_companion.vessel.VesselModel`) of a fitted model.
 
     ``skid`` and ``steer-throttle`` give those propulsion kinds; ``rudder`` adds
     :func:`rudder_profile_fields` (``propulsion: rudder``).
+
+    sway : ``fitted`` (the fit's m22, d22), ``soft`` (:func:`no_sideslip_fields`, (S1)) or
+        ``auto``: soft when :func:`sideslip_r2` of the log is below ``NO_SIDESLIP_R2``.
+    integral_from : a profile whose integral action (:func:`integral_fields`) the written
+        profile carries; None: none (the paper's law until ``tune`` sets it).
     """
+    if sway not in SWAYS:
+        raise IdentifyError(f"sway must be one of {', '.join(SWAYS)}, got {sway!r}")
     p = model.params
     d11, d22, d33 = linearised_damping(model, record)
     out: dict[str, Any] = {
@@ -902,13 +969,18 @@ def profile_fields(model: Model, record: Record, prior: VesselModel, name: str) 
         )
     else:
         out.update(rudder_profile_fields(model))
+    if sway == "soft" or (sway == "auto" and sideslip_r2(record) < NO_SIDESLIP_R2):
+        out = no_sideslip_fields(out, record)
+    if integral_from is not None:
+        out.update(integral_fields(integral_from))
     return out
 
 
 def rudder_profile_fields(model: Model) -> dict[str, Any]:
     """The keys of the ``propulsion: rudder`` profile schema (issue 12), for a rudder fit.
 
-    ``rudder_moment_coeff`` is N m per (m/s)^2 at full steering (tau_r = coeff u|u| steer),
+    ``rudder_moment_coeff`` is N m per (m/s)^n at full steering (tau_r = coeff sign(u)|u|^n
+    steer, n = ``rudder_speed_exponent``, the fitted or held n_r),
     ``thrust_fwd_max_n`` / ``thrust_rev_max_n`` the thrust at full throttle ahead / astern and
     ``actuator_lag_s`` the first-order lag (I2): the schema of :mod:`usv_companion.vessel`.
     """
@@ -916,6 +988,7 @@ def rudder_profile_fields(model: Model) -> dict[str, Any]:
     return {
         "propulsion": "rudder",
         "rudder_moment_coeff": p["c_r"],
+        "rudder_speed_exponent": p.get(EXPONENT, EXPONENT_DEFAULT),
         "thrust_fwd_max_n": p["F_fwd"],
         "thrust_rev_max_n": p["F_rev"],
         "full_scale_tau_u": p["F_fwd"],
@@ -923,6 +996,86 @@ def rudder_profile_fields(model: Model) -> dict[str, Any]:
         "tau_u_min": -p["F_rev"],
         "actuator_lag_s": p[LAG],
     }
+
+
+NO_SIDESLIP_R2 = 0.5  # below this share of v explained by the lagged u r: no sideslip (-)
+SIDESLIP_LAGS_S = (0.0, 0.3, 1.0, 2.0, 4.0, 8.0)  # sway time constants tried (s)
+SOFT_SWAY_MASS = 10.0  # m22 / m11 of the soft sway (S1) (-)
+SOFT_SWAY_RATE = 0.1  # d22 / m22 of the soft sway (S1) (1/s)
+MUNK_SHARE = 0.01  # the yaw row is scaled until the Munk moment is this share of d33 r (-)
+INTEGRAL_FIELDS = ("ki_u", "ki_r", "ilos_kappa", "ilos_gate_m")
+SWAYS = ("auto", "fitted", "soft")
+
+
+def sideslip_r2(record: Record) -> float:
+    """The share of the log's sway velocity that the centripetal excitation explains (-).
+
+    A hull that slips sideways in turns obeys the sway row of (I1): v is u r through a first
+    order lag of time constant m22 / d22, ``v ~ -(m11/d22) lag(u r)``. The best R^2 of a least
+    squares fit of v on ``lag(u r)`` (and a constant: an estimator's bias) over the lags
+    ``SIDESLIP_LAGS_S``. Measured: 0.98-1.00 on the Otter and the quadratic rudder boat of the
+    tests, 0.17-0.24 on the three logs flown on ArduPilot's SITL, which has no sideslip (its
+    reported v, -0.04..-0.1 m/s, is the EKF's velocity and heading disagreeing).
+    """
+    ok = record.valid
+    ur = record.u * record.r
+    v = record.v[ok]
+    var = float(np.var(v))
+    if var <= 1e-12:
+        return 0.0
+    best = 0.0
+    for lag in SIDESLIP_LAGS_S:
+        x = lag_filter(ur, record.dt, lag) if lag > 0 else ur
+        a = np.column_stack([x[ok], np.ones(int(ok.sum()))])
+        coef, *_ = np.linalg.lstsq(a, v, rcond=None)
+        res = v - a @ coef
+        best = max(best, 1.0 - float(np.var(res)) / var)
+    return best
+
+
+def no_sideslip_fields(fields: Mapping[str, Any], record: Record) -> dict[str, Any]:
+    """The profile ``fields`` with the soft sway of a hull that does not slip sideways (S1).
+
+    ::
+
+        m22 = SOFT_SWAY_MASS m11,   d22 = SOFT_SWAY_RATE m22                             (S1)
+        yaw row (m33, d33, the rudder coefficient or lever arm, the yaw limits) times K,
+        K = max(1, (m22 - m11) v_rms u_rms / (MUNK_SHARE d33 r_rms))
+
+    The law of eq. (9)-(10) predicts the drift angle from the model's sway row: a stiff sway
+    (what the fit holds for such a log) turns the estimator's bias of v into a predicted
+    beta_dot, hence a course bias and a steady cross-track offset; with (S1) the predicted
+    v_dot of that v stays below 1e-3 rad/s of beta_dot and the skid term -(m11/m22) u r is
+    small (the velocity follows the heading). The Munk moment (m11 - m22) u v of that v is
+    then made negligible by scaling the yaw row, whose scale the log does not fix when v does
+    not move (only its ratios reach the law: the allocation divides tau_r by the same
+    coefficient). The same model as the hand-made ``ardupilot-motorboat`` profile
+    (usv_companion/vessel.py), derived here from the log.
+    """
+    out = dict(fields)
+    m11 = float(out["m11"])
+    m22 = SOFT_SWAY_MASS * m11
+    out["m22"], out["d22"] = m22, SOFT_SWAY_RATE * m22
+    ok = record.valid
+    rms = [float(np.sqrt(np.mean(c[ok] ** 2))) for c in (record.u, record.v, record.r)]
+    need = (m22 - m11) * rms[1] * rms[0] / (MUNK_SHARE * max(rms[2], 1e-6))
+    k = max(1.0, need / float(out["d33"]))
+    for name in ("m33", "d33", "rudder_moment_coeff", "thruster_y_m"):
+        if name in out:
+            out[name] = float(out[name]) * k
+    for name in ("full_scale_tau_r", "tau_r_max"):
+        if name in out and out.get("propulsion") == "skid":
+            out[name] = float(out[name]) * k
+    return out
+
+
+def integral_fields(source: VesselModel) -> dict[str, float]:
+    """The integral action of ``source`` (ki_u, ki_r, ilos_kappa, ilos_gate_m), {} if it has
+    none: not identified (a log of open-loop manoeuvres says nothing of them), carried from a
+    profile whose law is known to work (the prior) until ``tune`` sets them."""
+    if not (source.integral or source.ilos_kappa > 0.0):
+        return {}
+    return {k: float(getattr(source, k)) for k in INTEGRAL_FIELDS}
 
 
 def vessel_of(fields: Mapping[str, Any]) -> VesselModel:

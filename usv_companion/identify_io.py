@@ -16,7 +16,7 @@ the grid points farther than 1.5 median steps from any sample are marked as gaps
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -195,8 +195,9 @@ def read_log(path: str, log_vessel: VesselModel | None = None) -> Record:
 # --- output -----------------------------------------------------------------------------------
 
 
-def profile_yaml(fields: Mapping[str, Any], result: FitResult) -> str:
-    """The vessel profile as YAML text, with the fit's statistics as comments."""
+def profile_yaml(fields: Mapping[str, Any], result: FitResult, notes: Sequence[str] = ()) -> str:
+    """The vessel profile as YAML text, with the fit's statistics (and ``notes``) as
+    comments."""
     import yaml
 
     head = [
@@ -211,6 +212,7 @@ def profile_yaml(fields: Mapping[str, Any], result: FitResult) -> str:
     for e in result.estimates:
         if e.name in ("d11q", "d22q", "d33q"):
             head.append(f"# {e.name} = {e.value:.4g} {UNITS[e.name]} (quadratic term)")
+    head += [f"# {n}" for n in notes]
     clean = {k: (round(float(v), 6) if isinstance(v, float) else v) for k, v in fields.items()}
     clean["source"] = "usv-companion identify"
     return "\n".join(head) + "\n" + yaml.safe_dump(clean, sort_keys=False)

@@ -2,7 +2,9 @@
 
 The gains searched are the backstepping k1, k2, k3 (eq. (9)-(10)), the improved look-ahead
 l1..l4 (eq. (5), (6), (12)) and the integral gains of the profile, ki_u (surge) and ki_r
-(course; docs/control.md, :class:`usv_companion.vessel.VesselModel`). ki_r is kept below
+(course; docs/control.md, :class:`usv_companion.vessel.VesselModel`), and ilos_kappa, its
+cross-track integral on the look-ahead law (:func:`usv_companion.guidance.with_integral`,
+which the batch engine applies from the profile; its gate ilos_gate_m is held). ki_r is kept below
 ``KI_R_STABLE_FRACTION`` k2 k3: the course loop s^3 + k3 s^2 + k2 s + ki_r is stable only for
 ki_r < k2 k3. Each candidate is flown from ``n_starts`` Monte Carlo starts at
 once (:func:`usv_companion.batch.simulate_batch`, vectorised over boats) within the profile's
@@ -65,8 +67,9 @@ SPACE: dict[str, tuple[float, float]] = {
     "l4": (0.5, 50.0),
     "ki_u": (1e-4, 10.0),  # 1/s^2; the low end is "off" (log-uniform cannot reach 0)
     "ki_r": (1e-4, 40.0),  # 1/s^3; and below KI_R_STABLE_FRACTION k2 k3 (constrained)
+    "ilos_kappa": (1e-3, 5.0),  # -; the low end is "off"
 }
-INTEGRAL = ("ki_u", "ki_r")  # the gains the vessel profile carries
+INTEGRAL = ("ki_u", "ki_r", "ilos_kappa")  # the gains the vessel profile carries
 KI_R_STABLE_FRACTION = 0.5  # ki_r at most this fraction of k2 k3 (stability bound ki_r < k2 k3)
 CONVERGENCE_WEIGHT = 1000.0  # weight of a non-converged fraction in (T1) (m)
 

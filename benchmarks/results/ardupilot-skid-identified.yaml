@@ -5,21 +5,28 @@
 # d11q = 0.1082 N s^2/m^2 (quadratic term)
 # d22q = 0.001 N s^2/m^2 (quadratic term)
 # d33q = 0.001 N m s^2 (quadratic term)
+# sideslip R^2 (v explained by lagged u r): 0.17, sway written: soft (no sideslip)
+# integral action from ardupilot-motorboat-skid (not identified: tune sets it)
+# fitted by benchmarks/identify_ardupilot.py from tests/fixtures/identify/ardupilot-skid-live.csv
 name: ardupilot-skid-identified
 m11: 1.0
-m22: 2.0
-m33: 0.05
-d11: 0.86624
-d22: 100.000134
-d33: 1.001606
+m22: 10.0
+m33: 16.124284
+d11: 0.866241
+d22: 1.0
+d33: 323.003484
 length_m: 2.0
 propulsion: skid
-thruster_y_m: 0.347173
-thrust_fwd_max_n: 8.217921
-thrust_rev_max_n: 10.79066
-full_scale_tau_u: 16.435843
-full_scale_tau_r: 5.706083
-tau_u_max: 16.435843
-tau_u_min: -21.58132
-tau_r_max: 6.599269
+thruster_y_m: 111.958544
+thrust_fwd_max_n: 8.21792
+thrust_rev_max_n: 10.790668
+full_scale_tau_u: 16.43584
+full_scale_tau_r: 1840.132739
+tau_u_max: 16.43584
+tau_u_min: -21.581337
+tau_r_max: 2128.173899
+ki_u: 4.0
+ki_r: 4.0
+ilos_kappa: 0.5
+ilos_gate_m: 1.0
 source: usv-companion identify

@@ -112,6 +112,25 @@ def programme(scale: float = 1.0) -> Programme:
     return Programme(default_programme(scale))
 
 
+def two_speed_programme() -> Programme:
+    """Turns at two speeds (throttle 0.3 and 1.0): what determines how the rudder's moment
+    grows with the speed (the default programme turns at throttle 0.6-0.7 only)."""
+    return Programme(
+        (
+            Manoeuvre("speed 0.3", "hold", 15, 0.3),
+            Manoeuvre("speed 1.0", "hold", 15, 1.0),
+            Manoeuvre("astern", "hold", 10, -0.6),
+            Manoeuvre("zig-zag 20/20 fast", "zigzag", 25, 1.0, 0.6, 20.0),
+            Manoeuvre("circle starboard slow", "circle", 20, 0.3, 0.8),
+            Manoeuvre("circle port fast", "circle", 20, 1.0, -0.8),
+            Manoeuvre("zig-zag 20/20 slow", "zigzag", 25, 0.3, 0.6, 20.0),
+            Manoeuvre("circle starboard fast", "circle", 15, 1.0, 0.8),
+            Manoeuvre("circle port slow", "circle", 15, 0.3, -0.8),
+            Manoeuvre("stop", "hold", 7, 0.0),
+        )
+    )
+
+
 # --- a rudder boat with quadratic damping, integrated by dynamics.Plant -------------------------
 
 # directionally stable at its top speed (~1.6 m/s): the linear sway-yaw system has
@@ -139,10 +158,13 @@ def fly_rudder(
     scale: float = 1.0,
     noise_vel: float = 0.01,
     seed: int = 3,
+    prog: Programme | None = None,
 ) -> dict[str, np.ndarray]:
-    """The programme on a rudder boat: tau_r = c_r u|u| steering, quadratic damping through the
-    plant's disturbance hook, the lag by sitl.environment.Actuator, noise on u, v."""
+    """The programme (default: :func:`programme`) on a rudder boat: tau_r = c_r sign(u)|u|^n_r
+    steering (n_r from ``truth``, default 2: c_r u|u|), quadratic damping through the plant's
+    disturbance hook, the lag by sitl.environment.Actuator, noise on u, v."""
     p = truth
+    n_r = float(p.get("n_r", 2.0))
     hull = VesselModel(
         "rudder-truth",
         p["m11"],
@@ -164,7 +186,7 @@ def fly_rudder(
         env.Actuator(env.ActuatorSpec(p["T_a"])),
     )
     rng = np.random.default_rng(seed)
-    prog = programme(scale)
+    prog = prog or programme(scale)
     state = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     rows = []
     t = 0.0
@@ -180,7 +202,7 @@ def fly_rudder(
         # integration keeps it nearly exact at dt = 0.1 s with 10 sub-steps)
         x0 = state
         for _ in range(10):
-            tau_r = p["c_r"] * x0[3] * abs(x0[3]) * a_s
+            tau_r = p["c_r"] * math.copysign(abs(x0[3]) ** n_r, x0[3]) * a_s
             x0 = plant.step(x0, tau_u, tau_r, dt / 10)
         nu, nv = rng.normal(0.0, noise_vel, 2)
         rows.append((t, *state[:3], state[3] + nu, state[4] + nv, state[5], thr, steer))

@@ -14,7 +14,16 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import IdentifyError
-from ..identify import DAMPINGS, KINDS, identify, profile_fields, with_dead_zone
+from ..identify import (
+    DAMPINGS,
+    KINDS,
+    NO_SIDESLIP_R2,
+    SWAYS,
+    identify,
+    profile_fields,
+    sideslip_r2,
+    with_dead_zone,
+)
 from ..identify_io import plot_fit, profile_yaml, read_log, report_text
 from ..vessel_io import load_vessel
 from .outputs import check_output_file, require_matplotlib
@@ -121,6 +130,26 @@ def register(sub: Any) -> None:
         help="the autopilot's RC dead zone on steering and throttle (RC1_DZ, RC3_DZ), us: "
         "the logged commands are read through it (default 0; ArduPilot Rover's is 30)",
     )
+    p.add_argument(
+        "--fit-exponent",
+        action="store_true",
+        help="rudder: fit the speed exponent n_r of the rudder moment, tau_r ~ sign(u)|u|^n_r, "
+        "in [1, 2] (default: held at 2, or --fix n_r=N; profile field rudder_speed_exponent)",
+    )
+    p.add_argument(
+        "--sway",
+        choices=SWAYS,
+        default="auto",
+        help="sway model written: fitted, soft (a hull without sideslip: m22 = 10 m11, "
+        "d22 = 0.1 m22, the yaw row scaled), or auto: soft when the log's v is not explained "
+        f"by u r (R^2 < {NO_SIDESLIP_R2:g}); default auto",
+    )
+    p.add_argument(
+        "--integral-from",
+        metavar="PROFILE",
+        help="carry the integral action (ki_u, ki_r, ilos_kappa, ilos_gate_m) of this profile "
+        "into the written one (default: the prior's, when it has any)",
+    )
     p.add_argument("--horizon", type=float, default=3.0, help="segment length, s (default 3)")
     p.add_argument(
         "--holdout",
@@ -212,11 +241,21 @@ def run(args: argparse.Namespace) -> int:
         horizon_s=args.horizon,
         holdout=args.holdout,
         asymmetry=args.thrust_asym,
+        fit_exponent=args.fit_exponent,
     )
     name = args.name or (Path(args.out).stem if args.out else "identified")
-    fields = profile_fields(result.model, record, prior, name)
+    integral_from = load_vessel(args.integral_from) if args.integral_from else prior
+    r2 = sideslip_r2(record)
+    fields = profile_fields(
+        result.model, record, prior, name, sway=args.sway, integral_from=integral_from
+    )
+    notes = [f"sideslip R^2 (v explained by lagged u r): {r2:.2f}, sway written: " + (
+        "soft (no sideslip)" if fields["m22"] != result.model.params["m22"] else "fitted"
+    )]  # fmt: skip
+    if "ki_u" in fields:
+        notes.append(f"integral action from {integral_from.name} (not identified: tune sets it)")
     if args.out:
-        Path(args.out).write_text(profile_yaml(fields, result))
+        Path(args.out).write_text(profile_yaml(fields, result, notes))
     if args.plot:
         plot_fit(result, record, args.plot)
     if args.json:
@@ -239,12 +278,14 @@ def run(args: argparse.Namespace) -> int:
                     "holdout_rms": dict(zip("uvr", result.holdout_rms, strict=True)),
                     "aic": {f.model.damping: f.aic for f in (result, *result.alternatives)},
                     "profile": fields,
+                    "sideslip_r2": r2,
                 },
                 allow_nan=True,
             )
         )
     else:
         print(report_text(result))
+        print("\n".join(notes))
         if args.out:
             print(f"profile written to {args.out}")
     return 0

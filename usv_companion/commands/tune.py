@@ -1,8 +1,9 @@
 """``usv-companion tune PROFILE``: choose the law's gains for a vessel profile by Monte Carlo.
 
 Method: :mod:`usv_companion.tune` (Optuna over k1, k2, k3, l1..l4 and the profile's integral
-gains ki_u, ki_r; the batch engine flies each candidate from many starts). ``--cluster`` runs
-the Monte Carlo chunks on Dask. ``--out`` writes the profile with the tuned integral gains (the
+gains ki_u, ki_r, ilos_kappa; the batch engine flies each candidate from many starts).
+``--cluster`` runs the Monte Carlo chunks on Dask. ``--out`` writes the profile with the tuned
+integral gains (the
 other gains belong in the mission's ``control:`` and ``guidance:`` blocks; the file's header
 lists them).
 """
@@ -26,7 +27,8 @@ from .outputs import check_output_file
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "tune",
-        help="choose k1, k2, k3, l1..l4, ki_u, ki_r for a vessel profile by Monte Carlo (Optuna)",
+        help="choose k1, k2, k3, l1..l4, ki_u, ki_r, ilos_kappa for a vessel profile by Monte "
+        "Carlo (Optuna)",
         description="Search the backstepping and look-ahead gains that make the profile "
         "converge from every Monte Carlo start (pose, speed, current, sensor noise), within "
         "its actuator limits, on the batch engine.",
@@ -58,12 +60,13 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--no-integral",
         action="store_true",
-        help="hold the profile's integral gains ki_u, ki_r (default: search them too)",
+        help="hold the profile's integral gains ki_u, ki_r, ilos_kappa (default: search them)",
     )
     p.add_argument(
         "--out",
         metavar="FILE.yaml",
-        help="write the profile with the tuned ki_u, ki_r (header: the mission's gains)",
+        help="write the profile with the tuned ki_u, ki_r, ilos_kappa (header: the mission's "
+        "gains)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the draws and the sampler")
     p.add_argument(

@@ -1,0 +1,26 @@
+# Tuned by usv-companion tune; put these into the mission:
+#   control:  {k1: 7.373, k2: 26.57, k3: 19.39}
+#   guidance: {l1: 6.503, l2: 0.6001, l3: 0.8463, l4: 7.004}
+# defaults were: ki_u 4, ki_r 4, ilos_kappa 0.5, k1 10, k2 20, k3 20, l1 10, l2 0.5, l3 1, l4 20
+name: ardupilot-motorboat-identified-tuned
+m11: 1.0
+m22: 10.0
+m33: 20.997764
+d11: 0.923583
+d22: 1.0
+d33: 420.299255
+length_m: 1.0
+propulsion: rudder
+rudder_moment_coeff: 328.235949
+rudder_speed_exponent: 1.0
+thrust_fwd_max_n: 18.171559
+thrust_rev_max_n: 20.956114
+full_scale_tau_u: 18.171559
+tau_u_max: 18.171559
+tau_u_min: -20.956114
+actuator_lag_s: 0.01
+ki_u: 0.013542
+ki_r: 2.872233
+ilos_kappa: 0.022925
+ilos_gate_m: 1.0
+source: usv-companion identify
