@@ -122,3 +122,22 @@ def test_latency_makes_the_law_see_an_old_state_and_costs_accuracy() -> None:
     # the same starts and noise draws; only the delay differs: the IAE is not the same
     assert not np.allclose(now[:, 1], delayed[:, 1])
     assert delayed[:, 1].mean() > now[:, 1].mean()
+
+
+def test_the_cross_track_integral_is_searched_and_reaches_the_profile() -> None:
+    assert "ilos_kappa" in tn.SPACE and "ilos_kappa" in tn.INTEGRAL
+    law = tn.law_setup(OTTER, {**PAPER, "ki_u": 0.0, "ki_r": 0.0, "ilos_kappa": 0.3})
+    assert law.vessel.ilos_kappa == 0.3
+    assert tn.constrain({**PAPER, "ilos_kappa": tn.SPACE["ilos_kappa"][0]})["ilos_kappa"] == 0.0
+
+
+def test_a_sway_bias_leaves_an_offset_that_the_cross_track_integral_removes() -> None:
+    sc = _scenario(n=2, duration=150.0)
+    biased = tn.Scenario(**{**sc.__dict__, "v_bias_m_s": -0.1, "noise": (0.0, 0.0, 0.0)})
+    off = tn.fly(biased, {**MILD, "ki_u": 0.0, "ki_r": 0.0, "ilos_kappa": 0.0}, [0, 1])
+    on = tn.fly(biased, {**MILD, "ki_u": 0.0, "ki_r": 0.0, "ilos_kappa": 0.5}, [0, 1])
+    # (T3): the law's course is off by atan(0.1 / 2) = 0.05 rad: a steady offset without an
+    # integral, removed with one
+    assert off[:, 2].mean() > 3.0 * on[:, 2].mean()
+    steady = tn.Scenario(**{**biased.__dict__, "objective": "steady"})
+    assert np.allclose(tn.evaluate(steady, MILD, [0, 1])[:, 1], tn.fly(steady, MILD, [0, 1])[:, 2])

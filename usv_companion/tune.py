@@ -21,7 +21,16 @@ old (rounded to control steps), noise added::
     y_meas(t) = y(t - latency_s) + n                                                  (T2)
 
 the delay of telemetry and set-points a real autopilot link adds (on ArduPilot's SITL about
-0.1-0.2 s): gains tuned on a delay-free model are stiffer than such a loop takes.
+0.1-0.2 s): gains tuned on a delay-free model are stiffer than such a loop takes. With
+``v_bias_m_s`` the law's sway velocity carries a constant bias::
+
+    v_meas = v + b_v                                                                   (T3)
+
+what ArduPilot's EKF reports on a hull without sideslip (-0.04..-0.1 m/s: its velocity and
+heading disagree by 0.01-0.02 rad; usv_companion/vessel.py ``ARDUPILOT_MOTORBOAT``): a course
+bias that only the integral action (ki_r, ilos_kappa) removes, so a Monte Carlo without it
+tunes them to off. ``objective="steady"`` replaces the mean |y_e| of (T1) by the steady RMS of
+y_e (last quarter of each run): J = 1000 (1 - f_conv) + mean steady RMS.
 
 Optuna's TPE sampler (seeded) minimises J over log-uniform
 ranges. The Monte Carlo draws are fixed for the whole search (common random numbers), so two
@@ -88,6 +97,8 @@ class Scenario:
     seed: int = 0
     control_dt: float = 0.05
     latency_s: float = 0.0  # the law sees the state this old (telemetry and set-point delay)
+    v_bias_m_s: float = 0.0  # constant bias of the sway velocity the law sees (T3) (m/s)
+    objective: str = "iae"  # second term of (T1): "iae" (mean |y_e|) or "steady" (steady RMS)
 
 
 def monte_carlo(
@@ -102,6 +113,8 @@ def monte_carlo(
     noise: tuple[float, float, float] = (0.05, 0.02, 0.005),
     n_currents: int = 4,
     latency_s: float = 0.0,
+    v_bias_m_s: float = 0.0,
+    objective: str = "iae",
 ) -> Scenario:
     """``n`` starts near the path's start: lateral offset up to ``offset_m`` either side, along
     offset up to 10 m, heading within +-90 deg of the path, speed 0..u_d, a current of up to
@@ -133,6 +146,8 @@ def monte_carlo(
         noise,
         seed,
         latency_s=latency_s,
+        v_bias_m_s=v_bias_m_s,
+        objective=objective,
     )
 
 
@@ -189,9 +204,14 @@ def constrain(gains: Mapping[str, float]) -> dict[str, float]:
     return out
 
 
+OBJECTIVES = ("iae", "steady")
+
+
 def evaluate(scenario: Scenario, gains: dict[str, float], indices: Sequence[int]) -> np.ndarray:
-    """Fly the starts ``indices`` with ``gains``: per start (converged 0/1, IAE/T in m)."""
-    return fly(scenario, gains, indices)[:, :2]
+    """Fly the starts ``indices`` with ``gains``: per start (converged 0/1, IAE/T in m), or
+    (converged, steady RMS in m) when the scenario's objective is ``steady``."""
+    out = fly(scenario, gains, indices)
+    return out[:, [0, 2]] if scenario.objective == "steady" else out[:, :2]
 
 
 def fly(scenario: Scenario, gains: Mapping[str, float], indices: Sequence[int]) -> np.ndarray:
@@ -234,7 +254,7 @@ def fly(scenario: Scenario, gains: Mapping[str, float], indices: Sequence[int]) 
                 y + rng.normal(0, sp, m),
                 psi + rng.normal(0, sh, m),
                 u + rng.normal(0, sv, m),
-                v + rng.normal(0, sv, m),
+                v + scenario.v_bias_m_s + rng.normal(0, sv, m),  # (T3)
                 r,
             )
 

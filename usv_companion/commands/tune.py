@@ -58,6 +58,21 @@ def register(sub: Any) -> None:
         "link (ArduPilot's SITL: ~0.15)",
     )
     p.add_argument(
+        "--v-bias",
+        type=float,
+        default=0.0,
+        metavar="M_S",
+        help="the law's sway velocity carries this bias, m/s (default 0; ArduPilot's EKF on a "
+        "hull without sideslip: about -0.07): what the integral action is for",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("iae", "steady"),
+        default="iae",
+        help="after convergence, minimise the mean |y_e| (iae, default) or the steady RMS of "
+        "y_e over the last quarter of each run (steady)",
+    )
+    p.add_argument(
         "--no-integral",
         action="store_true",
         help="hold the profile's integral gains ki_u, ki_r, ilos_kappa (default: search them)",
@@ -165,6 +180,8 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         current_m_s=args.current,
         latency_s=args.latency,
+        v_bias_m_s=args.v_bias,
+        objective=args.objective,
     )
     fmap, close, chunks = tn.serial_map, None, 1
     if args.cluster:
