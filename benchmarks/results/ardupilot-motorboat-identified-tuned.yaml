@@ -1,6 +1,6 @@
 # Tuned by usv-companion tune; put these into the mission:
-#   control:  {k1: 7.373, k2: 26.57, k3: 19.39}
-#   guidance: {l1: 6.503, l2: 0.6001, l3: 0.8463, l4: 7.004}
+#   control:  {k1: 3.26, k2: 7.461, k3: 20.92}
+#   guidance: {l1: 30.75, l2: 1.102, l3: 1.081, l4: 0.9327}
 # defaults were: ki_u 4, ki_r 4, ilos_kappa 0.5, k1 10, k2 20, k3 20, l1 10, l2 0.5, l3 1, l4 20
 name: ardupilot-motorboat-identified-tuned
 m11: 1.0
@@ -19,8 +19,8 @@ full_scale_tau_u: 18.171559
 tau_u_max: 18.171559
 tau_u_min: -20.956114
 actuator_lag_s: 0.01
-ki_u: 0.013542
-ki_r: 2.872233
-ilos_kappa: 0.022925
+ki_u: 0.000194
+ki_r: 0.634772
+ilos_kappa: 1.876765
 ilos_gate_m: 1.0
 source: usv-companion identify
