@@ -141,3 +141,12 @@ def test_a_sway_bias_leaves_an_offset_that_the_cross_track_integral_removes() ->
     assert off[:, 2].mean() > 3.0 * on[:, 2].mean()
     steady = tn.Scenario(**{**biased.__dict__, "objective": "steady"})
     assert np.allclose(tn.evaluate(steady, MILD, [0, 1])[:, 1], tn.fly(steady, MILD, [0, 1])[:, 2])
+
+
+def test_cli_takes_the_monte_carlos_noise_and_rejects_a_malformed_one(capsys) -> None:
+    bad = main(["tune", "otter", "--starts", "1", "--trials", "1", "--noise", "0.1,0.2"])
+    assert bad != 0 and "--noise must be POS,VEL,HDG" in capsys.readouterr().err
+    argv = ["tune", "otter", "--starts", "1", "--trials", "1", "--duration", "10"]
+    argv += ["--noise", "0,0,0", "--v-bias", "-0.05", "--objective", "steady", "--json"]
+    ok = main(argv)
+    assert ok == 0 and '"trials": 1' in capsys.readouterr().out

@@ -58,6 +58,13 @@ def register(sub: Any) -> None:
         "link (ArduPilot's SITL: ~0.15)",
     )
     p.add_argument(
+        "--noise",
+        default="0.05,0.02,0.005",
+        metavar="POS,VEL,HDG",
+        help="sensor noise std of the Monte Carlo: position m, velocity m/s, heading rad "
+        "(default 0.05,0.02,0.005; ArduPilot's EKF output is smoother)",
+    )
+    p.add_argument(
         "--v-bias",
         type=float,
         default=0.0,
@@ -170,6 +177,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         path, u_d = Line((0.0, 0.0), (400.0, 400.0)), args.speed
         law_gains, lookahead = BacksteppingGains(), ImprovedLOS()
+    try:
+        noise = tuple(float(x) for x in args.noise.split(","))
+    except ValueError:
+        noise = ()
+    if len(noise) != 3 or not all(x >= 0.0 for x in noise):
+        raise UsvError(f"--noise must be POS,VEL,HDG, three numbers >= 0, got {args.noise!r}")
     defaults = tn.default_gains(law_gains, lookahead, vessel)
     sc = tn.monte_carlo(
         path,
@@ -180,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         current_m_s=args.current,
         latency_s=args.latency,
+        noise=noise,  # type: ignore[arg-type]
         v_bias_m_s=args.v_bias,
         objective=args.objective,
     )
