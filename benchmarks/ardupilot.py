@@ -730,6 +730,7 @@ def _f(v: Any, fmt: str) -> str:
 def markdown(rows: Sequence[dict[str, Any]]) -> str:
     """The results table (and how it was measured) as markdown."""
     revs = sorted({r.get("revision", "?") for r in rows})
+    plain = [r for r in rows if not r.get("variant")]
     lines = [
         "# The daemon and ArduPilot AUTO on ArduPilot Rover 4.7 SITL",
         "",
@@ -770,12 +771,41 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         "not the EKF's that the daemon and AUTO steer by).",
         "- **Duration**: time zero to completion, or to the end of the observation (a capped "
         "case says so in 'ended').",
+        *variants_markdown(rows),
         "",
         *table_markdown(rows),
         "",
-        *goals_markdown(rows),
+        *goals_markdown(plain),
     ]
     return "\n".join(lines) + "\n"
+
+
+def variants_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """A line per variant (``--tag``): the profile and mission files its rows flew."""
+    seen: dict[str, tuple[set[str], set[str]]] = {}
+    for r in rows:
+        if r.get("variant"):
+            prof, miss = seen.setdefault(r["variant"], (set(), set()))
+            prof.add(_rel(r.get("profile")))
+            if r.get("mission_path"):
+                miss.add(_rel(r["mission_path"]))
+    if not seen:
+        return []
+    out = ["- **Variants** (`--tag`; the issue-12 goals below count only the plain rows):"]
+    for tag, (prof, miss) in sorted(seen.items()):
+        line = f"  - `{tag}`: profile {', '.join(f'`{p}`' for p in sorted(prof))}"
+        if miss:
+            line += f"; mission {', '.join(f'`{m}`' for m in sorted(miss))}"
+        out.append(line)
+    return out
+
+
+def _rel(path: Any) -> str:
+    """``path`` relative to the repository when inside it (the table is read from it)."""
+    text = str(path)
+    with contextlib.suppress(ValueError):
+        return str(FsPath(text).relative_to(REPO))
+    return text
 
 
 def table_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
@@ -886,6 +916,8 @@ def goals(rows: Sequence[dict[str, Any]]) -> list[tuple[str, str, str, bool | No
 
 
 def goals_markdown(rows: Sequence[dict[str, Any]]) -> list[str]:
+    if not rows:  # a file of variants only: their goals are the variant's own
+        return []
     g = goals(rows)
     met = sum(1 for *_, m in g if m)
     lines = [

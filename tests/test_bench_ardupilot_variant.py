@@ -64,6 +64,12 @@ def test_a_variant_flies_the_given_profile_and_mission_under_its_own_ids(tmp_pat
         "error": "x",
     }
     assert "motorboat [identified]" in bench.table_markdown([row])[2]
+    # a file of variants says what each flew, and leaves out issue 12's goals (plain rows)
+    row.update(profile=str(PROFILE), mission_path=str(MISSION), id="x/identified")
+    text = bench.markdown([row])
+    assert "`identified`: profile `benchmarks/results/ardupilot-motorboat-identified.yaml`" in text
+    assert "mission `missions/paper-case2-line.yaml`" in text
+    assert "Issue 12's goals" not in text
 
 
 def test_a_variant_needs_a_tag_and_an_output_file_of_its_own(capsys) -> None:
