@@ -492,7 +492,8 @@ def equation_error_start(
     With the velocities smoothed and differentiated (Savitzky-Golay), each row of (I1) is
     linear in the ratios (m22/m11, d11/m11, F/m11, ...) for a given lag: those are fitted by
     ``numpy.linalg.lstsq`` for a few lags, the lag with the least residual kept, and the
-    ratios turned into parameters with the fixed scale. Where a ratio does not determine a
+    ratios turned into parameters with the fixed scale (a rudder with ``fit_exponent``: each
+    lag with n_r = 1, 1.5 and 2 of (I3c)). Where a ratio does not determine a
     parameter (m33 when m11 ~ m22: only y/m33 and d33/m33 are seen) the prior's ratio is used.
     """
     from scipy.signal import savgol_filter

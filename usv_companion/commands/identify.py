@@ -109,7 +109,8 @@ def register(sub: Any) -> None:
         default=[],
         metavar="NAME=VALUE",
         help="hold a parameter (m11, F_fwd, ...); one must fix the scale, e.g. "
-        "--fix m11=90 (mass plus surge added mass, kg) or --fix F_fwd=120 (N)",
+        "--fix m11=90 (mass plus surge added mass, kg) or --fix F_fwd=120 (N); n_r=1 holds "
+        "a rudder's speed exponent",
     )
     p.add_argument(
         "--thrust-asym",
