@@ -1,8 +1,9 @@
 """``usv-companion tune PROFILE``: choose the law's gains for a vessel profile by Monte Carlo.
 
 Method: :mod:`usv_companion.tune` (Optuna over k1, k2, k3, l1..l4 and the profile's integral
-gains ki_u, ki_r; the batch engine flies each candidate from many starts). ``--cluster`` runs
-the Monte Carlo chunks on Dask. ``--out`` writes the profile with the tuned integral gains (the
+gains ki_u, ki_r, ilos_kappa; the batch engine flies each candidate from many starts).
+``--cluster`` runs the Monte Carlo chunks on Dask. ``--out`` writes the profile with the tuned
+integral gains (the
 other gains belong in the mission's ``control:`` and ``guidance:`` blocks; the file's header
 lists them).
 """
@@ -26,7 +27,8 @@ from .outputs import check_output_file
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "tune",
-        help="choose k1, k2, k3, l1..l4, ki_u, ki_r for a vessel profile by Monte Carlo (Optuna)",
+        help="choose k1, k2, k3, l1..l4, ki_u, ki_r, ilos_kappa for a vessel profile by Monte "
+        "Carlo (Optuna)",
         description="Search the backstepping and look-ahead gains that make the profile "
         "converge from every Monte Carlo start (pose, speed, current, sensor noise), within "
         "its actuator limits, on the batch engine.",
@@ -56,14 +58,37 @@ def register(sub: Any) -> None:
         "link (ArduPilot's SITL: ~0.15)",
     )
     p.add_argument(
+        "--noise",
+        default="0.05,0.02,0.005",
+        metavar="POS,VEL,HDG",
+        help="sensor noise std of the Monte Carlo: position m, velocity m/s, heading rad "
+        "(default 0.05,0.02,0.005; ArduPilot's EKF output is smoother)",
+    )
+    p.add_argument(
+        "--v-bias",
+        type=float,
+        default=0.0,
+        metavar="M_S",
+        help="the law's sway velocity carries this bias, m/s (default 0; ArduPilot's EKF on a "
+        "hull without sideslip: about -0.07): what the integral action is for",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("iae", "steady"),
+        default="iae",
+        help="after convergence, minimise the mean |y_e| (iae, default) or the steady RMS of "
+        "y_e over the last quarter of each run (steady)",
+    )
+    p.add_argument(
         "--no-integral",
         action="store_true",
-        help="hold the profile's integral gains ki_u, ki_r (default: search them too)",
+        help="hold the profile's integral gains ki_u, ki_r, ilos_kappa (default: search them)",
     )
     p.add_argument(
         "--out",
         metavar="FILE.yaml",
-        help="write the profile with the tuned ki_u, ki_r (header: the mission's gains)",
+        help="write the profile with the tuned ki_u, ki_r, ilos_kappa (header: the mission's "
+        "gains)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the draws and the sampler")
     p.add_argument(
@@ -152,6 +177,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         path, u_d = Line((0.0, 0.0), (400.0, 400.0)), args.speed
         law_gains, lookahead = BacksteppingGains(), ImprovedLOS()
+    try:
+        noise = tuple(float(x) for x in args.noise.split(","))
+    except ValueError:
+        noise = ()
+    if len(noise) != 3 or not all(x >= 0.0 for x in noise):
+        raise UsvError(f"--noise must be POS,VEL,HDG, three numbers >= 0, got {args.noise!r}")
     defaults = tn.default_gains(law_gains, lookahead, vessel)
     sc = tn.monte_carlo(
         path,
@@ -162,6 +193,9 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         current_m_s=args.current,
         latency_s=args.latency,
+        noise=noise,  # type: ignore[arg-type]
+        v_bias_m_s=args.v_bias,
+        objective=args.objective,
     )
     fmap, close, chunks = tn.serial_map, None, 1
     if args.cluster:
