@@ -61,7 +61,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     (
         "tune",
         "usv_companion.commands.tune",
-        "choose k1, k2, k3, l1..l4, ki_u, ki_r for a vessel profile by Monte Carlo (Optuna)",
+        "choose k1, k2, k3, l1..l4, ki_u, ki_r, ilos_kappa for a vessel profile by Monte "
+        "Carlo (Optuna)",
     ),
 )
 
