@@ -3,34 +3,21 @@ figures on synthetic tracks whose answers are known, the case matrix, and the re
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path as FsPath
-from types import ModuleType
 
 import numpy as np
 import pytest
 
+from tests.support.benchmarks import load_benchmark
 from usv_companion.mission.loader import load_mission
 from usv_companion.vessel import get_profile
 
 ROOT = FsPath(__file__).resolve().parent.parent
 
 
-def load_bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location(
-        "bench_ardupilot", ROOT / "benchmarks" / "ardupilot.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_ardupilot"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = load_bench()
+bench = load_benchmark("ardupilot")
 
 
 def synthetic_track(

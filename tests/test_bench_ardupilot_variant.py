@@ -4,30 +4,18 @@ into a results file of their own. No ArduPilot needed."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path as FsPath
-from types import ModuleType
 
 import pytest
+
+from tests.support.benchmarks import load_benchmark
 
 ROOT = FsPath(__file__).resolve().parent.parent
 PROFILE = ROOT / "benchmarks" / "results" / "ardupilot-motorboat-identified.yaml"
 MISSION = ROOT / "missions" / "paper-case2-line.yaml"
 
 
-def load_bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location(
-        "bench_ardupilot_variant", ROOT / "benchmarks" / "ardupilot.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_ardupilot_variant"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = load_bench()
+bench = load_benchmark("ardupilot")
 
 
 def test_a_variant_flies_the_given_profile_and_mission_under_its_own_ids(tmp_path) -> None:
