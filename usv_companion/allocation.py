@@ -126,10 +126,7 @@ def rudder_dynamic_pressure(vessel: VesselModel, u: float, floor: bool = True) -
     ``rudder_speed_exponent`` n; with ``floor``, |u| taken at least as the floor."""
     if floor:
         u = math.copysign(max(abs(u), RUDDER_U_FLOOR_M_S), u if u != 0.0 else 1.0)
-    n = vessel.rudder_speed_exponent
-    if n == 2.0:
-        return vessel.rudder_moment_coeff * u * abs(u)
-    return vessel.rudder_moment_coeff * math.copysign(abs(u) ** n, u)
+    return math.copysign(vessel.rudder_moment_full_steer(u), u)
 
 
 def normalise(vessel: VesselModel, tau_u: float, tau_r: float, u: float = 0.0) -> Normalised:

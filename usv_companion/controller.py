@@ -95,8 +95,7 @@ def saturate(
     :mod:`usv_companion.allocation`).
     """
     if vessel.propulsion == "rudder" and u is not None:
-        n = vessel.rudder_speed_exponent  # c |u|^n; n = 2 is the u^2 of (R1)
-        lim = vessel.rudder_moment_coeff * (u * u if n == 2.0 else (u * u) ** (0.5 * n))
+        lim = vessel.rudder_moment_full_steer(u)
         tau_r = ops.maximum(ops.minimum(tau_r, lim), -lim)
     if vessel.tau_u_max is not None:
         tau_u = ops.minimum(tau_u, vessel.tau_u_max)

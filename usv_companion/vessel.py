@@ -122,6 +122,16 @@ class VesselModel:
         """True when the law has integral action (ki_u or ki_r positive)."""
         return self.ki_u > 0.0 or self.ki_r > 0.0
 
+    def rudder_moment_full_steer(self, u: Any) -> Any:
+        """The rudder's |tau_r| at full steer at the surge speed ``u`` (N m): c |u|^n of (R1)
+        in :mod:`usv_companion.allocation`, n the ``rudder_speed_exponent``; ``u`` may be an
+        array. Nil at rest; astern the magnitude is the same and the moment's sign reverses
+        (the caller's sign(u))."""
+        n = self.rudder_speed_exponent
+        if n == 2.0:
+            return self.rudder_moment_coeff * u * u
+        return self.rudder_moment_coeff * abs(u) ** n
+
     @property
     def approximate(self) -> bool:
         """True when the profile declares its model approximate: it carries integral action
