@@ -42,6 +42,11 @@ candidates are compared on the same starts.
 (``dataclasses.replace`` of the guidance law with the new field), and its default in
 :func:`default_gains`. Sampling, the Monte Carlo, the score and the report go by :data:`SPACE`.
 
+:func:`search` is the Optuna loop alone, with the objective plugged in (a function of the
+constrained gains): :func:`tune` plugs in the batch engine's (T1);
+``benchmarks/tune_ardupilot.py`` a steady RMS measured on ArduPilot's SITL, where the batch
+objective did not transfer (docs/identify.md).
+
 ``evaluate`` is a plain function of picklable arguments, so a cluster (Dask) can run the
 chunks of a Monte Carlo: ``map_chunks`` takes any ``map`` (builtin, ``Client.map`` + gather).
 
@@ -345,6 +350,58 @@ def default_gains(
     return out
 
 
+def search(
+    objective: Callable[[dict[str, float]], float],
+    defaults: Mapping[str, float],
+    n_trials: int = 40,
+    seed: int = 0,
+    hold: Sequence[str] = (),
+    enqueue: Sequence[Mapping[str, float]] = (),
+    progress: Callable[[int, float], None] | None = None,
+    space: Mapping[str, tuple[float, float]] = SPACE,
+) -> tuple[dict[str, float], Any]:
+    """Minimise ``objective`` (a function of the constrained gains) over every gain of
+    ``space`` but ``hold`` with Optuna's TPE (seeded): the search of :func:`tune`, with the
+    objective plugged in (the batch engine's (T1) there; a run on the autopilot itself in
+    ``benchmarks/tune_ardupilot.py``).
+
+    ``defaults`` (every gain of ``space``) is the first trial, then each of ``enqueue`` (e.g.
+    another search's best), clipped into the ranges (an integral gain of 0, off, is its low
+    end). Each candidate passes :func:`constrain` before ``objective`` sees it.
+
+    Returns the best trial's constrained gains and the Optuna study (its trials, in order).
+    """
+    try:
+        import optuna
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise MissingDependencyError(
+            "tune needs optuna: pip install 'usv-companion[tune]'"
+        ) from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    unknown = sorted((set(defaults) | set(hold)) - set(space))
+    if unknown:
+        raise ConfigError(f"no search range for gain {unknown[0]!r} (add it to SPACE)")
+    missing = sorted(set(space) - set(defaults))
+    if missing:
+        raise ConfigError(f"no default for gain {missing[0]!r} (add it to default_gains)")
+    names = [k for k in space if k not in hold]
+    held = {k: float(defaults[k]) for k in space if k in hold}
+
+    def trial_objective(trial: Any) -> float:
+        g = {k: trial.suggest_float(k, *space[k], log=True) for k in names}
+        j = float(objective(constrain({**held, **g})))
+        if progress is not None:
+            progress(trial.number, j)
+        return j
+
+    study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
+    for extra in (defaults, *enqueue):
+        start = {**defaults, **extra}
+        study.enqueue_trial({k: min(max(start[k], space[k][0]), space[k][1]) for k in names})
+    study.optimize(trial_objective, n_trials=n_trials)
+    return constrain({**held, **study.best_params}), study
+
+
 def tune(
     scenario: Scenario,
     defaults: dict[str, float],
@@ -356,40 +413,17 @@ def tune(
     hold: Sequence[str] = (),
 ) -> TuneResult:
     """Minimise (T1) over every gain of :data:`SPACE` but ``hold`` with Optuna's TPE, starting
-    from ``defaults``.
+    from ``defaults`` (:func:`search` with the batch engine's objective).
 
     A gain missing from ``defaults`` defaults to the scenario's profile (ki_u, ki_r); the
     gains in ``hold`` stay at their defaults (e.g. ``INTEGRAL``: the profile's integral gains).
     """
-    try:
-        import optuna
-    except ImportError:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            "tune needs optuna: pip install 'usv-companion[tune]'"
-        ) from None
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
     defaults = {**_vessel_integral(scenario.vessel), **defaults}
-    unknown = sorted((set(defaults) | set(hold)) - set(SPACE))
-    if unknown:
-        raise ConfigError(f"no search range for gain {unknown[0]!r} (add it to SPACE)")
-    missing = sorted(set(SPACE) - set(defaults))
-    if missing:
-        raise ConfigError(f"no default for gain {missing[0]!r} (add it to default_gains)")
-    names = [k for k in SPACE if k not in hold]
-    held = {k: defaults[k] for k in SPACE if k in hold}
 
-    def objective(trial: Any) -> float:
-        g = {k: trial.suggest_float(k, *SPACE[k], log=True) for k in names}
-        j = score(map_chunks(scenario, constrain({**held, **g}), n_chunks, map_fn))
-        if progress is not None:
-            progress(trial.number, j)
-        return j
+    def objective(g: dict[str, float]) -> float:
+        return score(map_chunks(scenario, g, n_chunks, map_fn))
 
-    study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
-    # the defaults are the first trial (clipped into the ranges: ki = 0, off, is their low end)
-    study.enqueue_trial({k: min(max(defaults[k], SPACE[k][0]), SPACE[k][1]) for k in names})
-    study.optimize(objective, n_trials=n_trials)
-    best = constrain({**held, **study.best_params})
+    best, study = search(objective, defaults, n_trials, seed, hold=hold, progress=progress)
     chosen = map_chunks(scenario, best, n_chunks, map_fn, fn=fly)
     base = map_chunks(scenario, dict(defaults), n_chunks, map_fn, fn=fly)
     return TuneResult(
