@@ -269,6 +269,21 @@ def _gains_text(g: Mapping[str, float]) -> str:
     return " ".join(f"{k} {g[k]:.4g}" for k in tn.SPACE if k in g)
 
 
+def local_space(defaults: Mapping[str, float], factor: float) -> dict[str, tuple[float, float]]:
+    """The search range of each gain: ``defaults`` divided and multiplied by ``factor``, within
+    :data:`usv_companion.tune.SPACE` (a gain that is off by default: its SPACE range).
+
+    A dozen trials of a run that costs a minute cannot search SPACE (four decades per gain,
+    ten gains, and TPE's first ten trials are random: far from a law that works on the SITL,
+    where k1..k3 doubled already gives five times the defaults' steady RMS); around the
+    defaults they refine a law that already works."""
+    out = {}
+    for k, (lo, hi) in tn.SPACE.items():
+        d = float(defaults[k])
+        out[k] = (max(lo, d / factor), min(hi, d * factor)) if d > lo else (lo, hi)
+    return out
+
+
 def sitl_search(
     evaluate: Callable[[dict[str, float]], list[float]],
     defaults: Mapping[str, float],
@@ -277,9 +292,12 @@ def sitl_search(
     enqueue: Sequence[Mapping[str, float]] = (),
     hold: Sequence[str] = (),
     on_trial: Callable[[dict[str, Any]], None] | None = None,
+    around: float | None = None,
+    n_startup_trials: int = 10,
 ) -> tuple[dict[str, float], list[dict[str, Any]]]:
     """Minimise (S1) with :func:`usv_companion.tune.search`: ``evaluate(gains)`` flies the
     runs of one candidate and returns their values; the trial's score is their median.
+    With ``around``, the search is within :func:`local_space` of the defaults.
     Returns the best gains and one record per trial (gains, values, median), each passed to
     ``on_trial`` as it ends."""
     trials: list[dict[str, Any]] = []
@@ -294,7 +312,11 @@ def sitl_search(
             on_trial(rec)
         return rec["median"]
 
-    best, _study = tn.search(objective, defaults, n_trials, seed, hold=hold, enqueue=enqueue)
+    space = tn.SPACE if around is None else local_space(defaults, around)
+    best, _study = tn.search(
+        objective, defaults, n_trials, seed, hold=hold, enqueue=enqueue, space=space,
+        n_startup_trials=n_startup_trials,
+    )  # fmt: skip
     return best, trials
 
 
@@ -335,6 +357,20 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         default=[],
         metavar="NAME:SPEC",
         help="a candidate tried right after the defaults (as --candidate)",
+    )
+    t.add_argument(
+        "--around",
+        type=float,
+        default=3.0,
+        metavar="F",
+        help="search each gain within the default /F .. xF (default 3; 0: all of tune's SPACE)",
+    )
+    t.add_argument(
+        "--startup",
+        type=int,
+        default=5,
+        metavar="N",
+        help="trials (the defaults and --enqueue among them) before TPE models (default 5)",
     )
     t.add_argument("--no-integral", action="store_true",
                    help="hold ki_u, ki_r, ilos_kappa at the profile's")  # fmt: skip
@@ -422,6 +458,7 @@ def _tune(args: argparse.Namespace, flight: Flight, defaults: dict[str, float],
         best, _ = sitl_search(
             evaluate, defaults, args.trials, args.seed, enqueue,
             hold=tn.INTEGRAL if args.no_integral else (), on_trial=on_trial,
+            around=args.around or None, n_startup_trials=args.startup,
         )  # fmt: skip
     except ap.Stopped:
         _log("interrupted: the trials so far are in the JSON")

@@ -141,3 +141,16 @@ def test_held_gains_stay_at_the_defaults_in_the_sitl_search() -> None:
         assert (g["ki_u"], g["ilos_kappa"]) == (4.0, 0.5)
         assert g["ki_r"] == pytest.approx(min(4.0, tn.KI_R_STABLE_FRACTION * g["k2"] * g["k3"]))
     assert len({g["k1"] for g in flown}) == 4
+
+
+def test_the_local_search_stays_within_a_factor_of_the_defaults_and_inside_tunes_space() -> None:
+    d = {**bench.base_gains(), "ki_u": 0.0}  # off: searched over its whole range
+    space = bench.local_space(d, 3.0)
+    assert space["k1"] == pytest.approx((10 / 3, 20.0))  # 30 is beyond SPACE's 20
+    assert space["l2"] == pytest.approx((0.5 / 3, 1.5))
+    assert space["ki_u"] == tn.SPACE["ki_u"]
+    flown: list[dict[str, float]] = []
+    bench.sitl_search(lambda g: flown.append(g) or [g["k2"]], d, n_trials=6, seed=2, around=3.0)
+    for g in flown[1:]:
+        for k in ("k1", "k2", "k3", "l1", "l2", "l3", "l4", "ilos_kappa"):
+            assert space[k][0] <= g[k] <= space[k][1]

@@ -359,6 +359,7 @@ def search(
     enqueue: Sequence[Mapping[str, float]] = (),
     progress: Callable[[int, float], None] | None = None,
     space: Mapping[str, tuple[float, float]] = SPACE,
+    n_startup_trials: int = 10,
 ) -> tuple[dict[str, float], Any]:
     """Minimise ``objective`` (a function of the constrained gains) over every gain of
     ``space`` but ``hold`` with Optuna's TPE (seeded): the search of :func:`tune`, with the
@@ -367,7 +368,9 @@ def search(
 
     ``defaults`` (every gain of ``space``) is the first trial, then each of ``enqueue`` (e.g.
     another search's best), clipped into the ranges (an integral gain of 0, off, is its low
-    end). Each candidate passes :func:`constrain` before ``objective`` sees it.
+    end). Each candidate passes :func:`constrain` before ``objective`` sees it. TPE samples at
+    random until ``n_startup_trials`` trials (the enqueued ones among them) have ended
+    (Optuna's default 10; fewer for an objective that costs minutes).
 
     Returns the best trial's constrained gains and the Optuna study (its trials, in order).
     """
@@ -394,7 +397,8 @@ def search(
             progress(trial.number, j)
         return j
 
-    study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
+    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=n_startup_trials)
+    study = optuna.create_study(direction="minimize", sampler=sampler)
     for extra in (defaults, *enqueue):
         start = {**defaults, **extra}
         study.enqueue_trial({k: min(max(start[k], space[k][0]), space[k][1]) for k in names})
