@@ -124,12 +124,16 @@ def write_candidate(
 
 def parse_candidate(text: str, defaults: Mapping[str, float]) -> tuple[str, dict[str, float]]:
     """``NAME:k1=5,l1=20`` (the defaults with those gains changed), ``NAME:x0.5=k1,k2,k3``
-    (those gains scaled from the defaults) or ``NAME:@FILE.json`` (the best trial of a
-    ``tune`` run's JSON)."""
+    (those gains scaled from the defaults), ``NAME:@FILE.json`` (the best trial of a ``tune``
+    run's JSON) or ``NAME:=PROFILE.yaml,MISSION.yaml`` (the gains of those files, flown as
+    they are: :func:`candidate_files`)."""
     name, sep, spec = text.partition(":")
     if not sep or not name:
         raise ValueError(f"{text!r}: expected NAME:GAIN=VALUE,... or NAME:@FILE.json")
     g = dict(defaults)
+    files = candidate_files(text)
+    if files is not None:
+        return name, base_gains(*files)
     if spec.startswith("@"):
         data = json.loads(FsPath(spec[1:]).read_text(encoding="utf-8"))
         g.update(data["best"]["gains"])
@@ -142,6 +146,18 @@ def parse_candidate(text: str, defaults: Mapping[str, float]) -> tuple[str, dict
             k, _, v = item.partition("=")
             g[_known(k.strip())] = float(v)
     return name, tn.constrain(g)
+
+
+def candidate_files(text: str) -> tuple[FsPath, FsPath] | None:
+    """The (profile, mission) files of a ``NAME:=PROFILE.yaml,MISSION.yaml`` candidate; None
+    for the other forms of :func:`parse_candidate`."""
+    _, _, spec = text.partition(":")
+    if not spec.startswith("="):
+        return None
+    profile, sep, mission = spec[1:].partition(",")
+    if not sep:
+        raise ValueError(f"{text!r}: expected NAME:=PROFILE.yaml,MISSION.yaml")
+    return FsPath(profile).resolve(), FsPath(mission).resolve()
 
 
 def _known(k: str) -> str:
@@ -224,18 +240,30 @@ class Flight:
     work: FsPath = FsPath(tempfile.gettempdir()) / "tune-ardupilot"
 
 
-def fly(flight: Flight, runs: Sequence[tuple[str, dict[str, float]]]) -> list[dict[str, Any]]:
+def fly(
+    flight: Flight,
+    runs: Sequence[tuple[str, dict[str, float]]],
+    variants: Sequence[str] | None = None,
+    files: Mapping[str, tuple[FsPath, FsPath]] | None = None,
+) -> list[dict[str, Any]]:
     """Fly each (name, gains), ``flight.jobs`` at a time; one benchmark row per run, with its
-    name and gains (in order of ``runs``)."""
+    name and gains (in order of ``runs``). A name in ``files`` flies those (profile, mission)
+    files as they are; the others, files written into ``flight.work``. ``variants`` names the
+    runs' cases (benchmarks/ardupilot.py's ``--tag``; default NAME-INDEX)."""
     defaults = base_gains(flight.profile, flight.mission)
     settings = ap.Settings(max_s=flight.max_s)
+    files = files or {}
 
     def one(i: int, name: str, gains: dict[str, float]) -> dict[str, Any]:
-        p, m = write_candidate(
-            gains, flight.work, f"{name}-{i}", flight.profile, flight.mission, defaults
-        )
+        variant = variants[i] if variants is not None else f"{name}-{i}"
+        if name in files:
+            p, m = files[name]
+        else:
+            p, m = write_candidate(
+                gains, flight.work, variant, flight.profile, flight.mission, defaults
+            )
         case = ap.Case(MISSION_NAME, FRAME, "manual-rc", vessel=str(p), mission_path=str(m),
-                       variant=f"{name}-{i}")  # fmt: skip
+                       variant=variant)  # fmt: skip
         row = ap.run_case(case, settings)
         row.pop("_track", None)
         return {"name": name, "gains": gains, "value": run_value(row), **row}
@@ -343,9 +371,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         action="append",
         default=[],
         metavar="NAME:SPEC",
-        help="NAME:k1=5,l1=20 | NAME:x0.5=k1,k2,k3 | NAME:@TUNE.json (repeatable)",
+        help="NAME:k1=5,l1=20 | NAME:x0.5=k1,k2,k3 | NAME:@TUNE.json | "
+        "NAME:=PROFILE.yaml,MISSION.yaml (repeatable)",
     )
     c.add_argument("--repeat", type=int, default=3, help="runs of each candidate (default 3)")
+    c.add_argument(
+        "--results",
+        type=FsPath,
+        metavar="FILE.md",
+        help="also merge the runs into benchmarks/ardupilot.py's results FILE.md (and .json)",
+    )
+    c.add_argument("--tag", default="", help="prefix of the runs' variant names (--results)")
     t = sub.add_parser("tune", help="Optuna search with (S1) measured on the SITL")
     _common(t)
     t.add_argument("--trials", type=int, default=12, help="Optuna trials (default 12)")
@@ -400,16 +436,27 @@ def _compare(args: argparse.Namespace, flight: Flight, defaults: dict[str, float
              meta: dict[str, Any]) -> int:  # fmt: skip
     cands = dict([("defaults", dict(defaults))] + [parse_candidate(c, defaults)
                                                     for c in args.candidate])  # fmt: skip
+    files = {"defaults": (flight.profile.resolve(), flight.mission.resolve())}
+    for c in args.candidate:
+        f = candidate_files(c)
+        if f is not None:
+            files[c.partition(":")[0]] = f
     order = interleaved(list(cands), args.repeat)
     rows: list[dict[str, Any]] = []
+    full: list[dict[str, Any]] = []
     # a round at a time (jobs runs in flight), so an interrupted comparison keeps its rounds
     step = max(1, flight.jobs)
     for i in range(0, len(order), step):
-        batch = [(n, cands[n]) for n, _ in order[i : i + step]]
-        for r in fly(flight, batch):
+        chunk = order[i : i + step]
+        batch = [(n, cands[n]) for n, _ in chunk]
+        variants = [f"{args.tag}{n}-run{k + 1}" for n, k in chunk]
+        for r in fly(flight, batch, variants, files):
             rows.append(_brief(r))
+            full.append(r)
             _log(f"{r['name']}: {r['value']:.4f} m ({r.get('ended') or r.get('error')})")
         _save(args.json, {**meta, "candidates": cands, "runs": rows})
+        if args.results is not None:
+            ap.write_results(args.results, full)
     print("| candidate | n | median steady RMS (m) | min .. max (m) | truth RMS median (m) | "
           "vs defaults |")  # fmt: skip
     print("|---|---:|---:|---|---:|---|")

@@ -154,3 +154,16 @@ def test_the_local_search_stays_within_a_factor_of_the_defaults_and_inside_tunes
     for g in flown[1:]:
         for k in ("k1", "k2", "k3", "l1", "l2", "l3", "l4", "ilos_kappa"):
             assert space[k][0] <= g[k] <= space[k][1]
+
+
+def test_a_candidate_given_as_files_has_the_gains_of_those_files(tmp_path) -> None:
+    d = bench.base_gains()
+    written = {**d, "k3": 11.0, "l3": 0.7, "ki_r": 2.5}
+    profile, mission = bench.write_candidate(written, tmp_path, "f")
+    spec = f"files:={profile},{mission}"
+    assert bench.candidate_files(spec) == (profile.resolve(), mission.resolve())
+    name, g = bench.parse_candidate(spec, d)
+    assert name == "files" and g == pytest.approx(written)
+    assert bench.candidate_files("x:k1=2") is None
+    with pytest.raises(ValueError, match=r"PROFILE\.yaml,MISSION\.yaml"):
+        bench.candidate_files(f"bad:={profile}")
