@@ -522,7 +522,17 @@ def _tune(args: argparse.Namespace, flight: Flight, defaults: dict[str, float],
     if args.write_profile or args.write_mission:
         p, m = write_candidate(best, flight.work, "best", args.profile, args.mission, defaults)
         if args.write_profile:
-            args.write_profile.write_text(p.read_text(encoding="utf-8"), encoding="utf-8")
+            text = p.read_text(encoding="utf-8").replace(
+                "# Tuned by usv-companion tune;",
+                f"# Tuned on ArduPilot SITL by benchmarks/tune_ardupilot.py (trial {rec['trial']}, "
+                f"median steady RMS {rec['median']:.4f} m);",
+                1,
+            )
+            name = args.write_profile.stem
+            text = "\n".join(
+                f"name: {name}" if ln.startswith("name: ") else ln for ln in text.splitlines()
+            )
+            args.write_profile.write_text(text + "\n", encoding="utf-8")
         if args.write_mission:
             args.write_mission.write_text(m.read_text(encoding="utf-8"), encoding="utf-8")
     return 0
