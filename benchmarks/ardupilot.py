@@ -598,7 +598,12 @@ def run_case(case: Case, settings: Settings) -> dict[str, Any]:
 
     mission = load_mission(case.mission_file)
     row: dict[str, Any] = {
-        "id": case.id, **asdict(case), "profile": case.profile, "revision": REVISION,
+        "id": case.id, **asdict(case), "revision": REVISION,
+        # repo-relative where inside it, so a row reads the same from any checkout
+        "vessel": case.vessel and _rel(FsPath(case.vessel).resolve()),
+        "mission_path": case.mission_path and _rel(FsPath(case.mission_path).resolve()),
+        "profile": case.profile and _rel(FsPath(case.profile).resolve())
+        if case.vessel else case.profile,
         "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "speed_asked": mission.u_d,
         "load_avg_start": round(os.getloadavg()[0], 2),  # the machine is shared: for context
