@@ -5,7 +5,14 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 
+# numpy's BLAS starts a thread per core at import, in every test process and in each of the
+# couple of hundred interpreters the tests start, and those threads spin: about 0.05 s of CPU a
+# start, for matrices far too small to gain from them. Set before anything imports numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import pytest
+
+from tests.support import zygote
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -20,6 +27,14 @@ def _private_state_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[No
         os.environ.pop("XDG_STATE_HOME", None)
     else:
         os.environ["XDG_STATE_HOME"] = old
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _stop_the_zygote() -> Iterator[None]:
+    """The test process's zygote (tests/support/zygote.py), started by the first test that
+    runs a command, is stopped with the session."""
+    yield
+    zygote.shutdown()
 
 
 # The order of a run, and who runs next to whom (pytest-xdist)

@@ -23,6 +23,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import zygote
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -93,7 +95,7 @@ def start_daemon(
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
     env.pop("NOTIFY_SOCKET", None)
     env.update(env_extra or {})
-    proc = subprocess.Popen(
+    proc = zygote.Popen(
         [*(prefix or []), sys.executable, "-m", "usv_companion.cli", "run", *args],
         cwd=str(REPO_ROOT),
         stdin=subprocess.DEVNULL,

@@ -41,6 +41,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
+from . import zygote
 from .net import LOOPBACK
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -164,7 +165,7 @@ def run_sitl(
     )
     if env:
         child_env.update(env)
-    proc = subprocess.Popen(
+    proc = zygote.Popen(
         cmd,
         cwd=str(REPO_ROOT),
         stdin=subprocess.DEVNULL,
