@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.support import zygote
 from usv_companion.config import load_config_file
 from usv_companion.errors import ConfigError
 
@@ -46,7 +47,7 @@ def test_config_mistakes_name_file_line_and_column(
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
+    return zygote.run(
         [sys.executable, "-m", "usv_companion.cli", "run", *args],
         cwd=str(REPO),
         capture_output=True,

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from sitl.environment import current_ned
+from tests.support import zygote
 from tests.support.companion import truth_of
 from tests.support.fake_rig import FakeRig, run_fake
 from tests.support.fake_sitl import sitl_vehicle
@@ -98,7 +99,7 @@ def test_the_speed_governor_is_refused_in_continuous_mode(line_file: Path) -> No
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
+    return zygote.run(
         [sys.executable, "-m", "usv_companion.cli", *args],
         cwd=str(REPO),
         capture_output=True,

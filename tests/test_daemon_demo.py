@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from tests.support import zygote
 from usv_companion.mission.loader import load_mission
 from usv_companion.simulate import SimConfig, simulate
 from usv_companion.vessel_io import load_vessel
@@ -23,7 +23,7 @@ CASE2 = REPO / "missions" / "paper-case2-line.yaml"
 def test_demo_follows_the_mission_and_prints_the_simulate_metrics(tmp_path: Path) -> None:
     png, log = tmp_path / "demo.png", tmp_path / "demo.csv"
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    done = subprocess.run(
+    done = zygote.run(
         [sys.executable, "-m", "usv_companion.cli", "demo", str(CASE2), "--duration", "9", "--json",
          "--plot", str(png), "--log", str(log)],
         cwd=str(tmp_path), capture_output=True, text=True, timeout=80, env=env,

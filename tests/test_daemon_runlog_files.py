@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tests.support import zygote
 from usv_companion.config import load_config_file, merge_settings
 from usv_companion.daemon.runlog import open_run_log, rotate_run_logs, run_log_path
 
@@ -77,7 +78,7 @@ def test_log_keep_and_log_max_mb_are_config_keys(tmp_path: Path) -> None:
 
 
 def _one_run(log: str, tmp_path: Path) -> None:
-    proc = subprocess.Popen(
+    proc = zygote.Popen(
         [sys.executable, "-m", "usv_companion.cli", "run", "--connect", "udpin:127.0.0.1:0",
          "--mission", str(CASE2), "--log", log, "--log-keep", "2"],
         cwd=str(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from tests.support import zygote
 from tests.support.net import LOOPBACK, free_udp_port
 from tests.support.sitl_proc import REPO_ROOT, mavlink_listener, run_sitl
 from usv_companion.vessel_io import load_vessel
@@ -54,7 +55,7 @@ def _command(port: int, tmp: Path, *extra: str) -> list[str]:
 def _start(cmd: list[str]) -> tuple[subprocess.Popen[str], list[str], threading.Condition]:
     env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH")) if p)
-    proc = subprocess.Popen(
+    proc = zygote.Popen(
         cmd,
         cwd=str(REPO_ROOT),
         stdin=subprocess.DEVNULL,

@@ -21,6 +21,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from tests.support import zygote
 from tests.support.net import LOOPBACK, free_udp_port
 from tests.support.sitl_proc import run_sitl
 from usv_companion.cli import main
@@ -362,7 +363,7 @@ def test_a_nan_mission_item_ends_the_cli_by_name_without_a_traceback(command, tm
     with NanItemVehicle() as vehicle:
         args = [a.replace("{tmp}", str(tmp_path)) for a in command]
         url = f"udpout:{LOOPBACK}:{vehicle.port}"
-        proc = subprocess.run(
+        proc = zygote.run(
             [sys.executable, "-m", "usv_companion.cli", *args, "--connect", url],
             capture_output=True,
             text=True,

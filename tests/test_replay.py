@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.support import zygote
 from tests.support.companion import CASE2, companion_rig
 from usv_companion.columns import DAEMON_COLUMNS, LOG_COLUMNS
 
@@ -37,7 +38,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _replay(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
+    return zygote.run(
         [sys.executable, "-m", "usv_companion.cli", "replay", *args],
         cwd=str(REPO),
         capture_output=True,

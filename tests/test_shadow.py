@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import csv
 import math
-import subprocess
 import sys
 from pathlib import Path
 
+from tests.support import zygote
 from tests.support.fake_rig import FakeRig, run_fake
 from usv_companion.columns import SHADOW_COLUMNS
 
@@ -45,7 +45,7 @@ def test_shadow_law_is_logged_beside_the_main_one_and_never_sent(tmp_path: Path)
 
 
 def test_shadow_of_an_unknown_law_is_refused_before_start() -> None:
-    p = subprocess.run(
+    p = zygote.run(
         [
             sys.executable, "-m", "usv_companion.cli", "run", "--connect", "udpin:127.0.0.1:0",
             "--mission", str(CASE2), "--shadow", "classic-lso", "--no-tlog",

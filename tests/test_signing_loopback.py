@@ -6,13 +6,13 @@ forges the ground station's sysid, without the key or with another one, changes 
 
 from __future__ import annotations
 
-import subprocess
 import time
 from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from tests.support import zygote
 from tests.support.daemon_proc import run_daemon
 from tests.support.mavrelay import MavRelay
 from tests.support.sitl_proc import (
@@ -132,7 +132,7 @@ def test_forged_overrides_and_a_foreign_mission_upload_are_ignored(
 def test_a_bad_key_file_stops_usv_sitl_at_start(tmp_path: Path) -> None:
     short = tmp_path / "short.key"
     short.write_text("abcd" * 8 + "\n")
-    res = subprocess.run(
+    res = zygote.run(
         sitl_command("--signing-key", str(short), outs=[9]),
         capture_output=True,
         text=True,

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import sys
 from pathlib import Path as FsPath
 
 import pytest
 
 from tests.core_support import CASE1, CASE2
+from tests.support import zygote
 from usv_companion.cli import main
 
 REQUIRED_COLUMNS = [
@@ -95,7 +95,7 @@ def test_continuous_mode_runs(capsys) -> None:
 def test_bad_mission_file_gives_one_line_not_a_traceback(tmp_path: FsPath) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("usv_mission: 1\nlegs: [\n")
-    proc = subprocess.run(
+    proc = zygote.run(
         [sys.executable, "-m", "usv_companion.cli", "simulate", str(bad)],
         capture_output=True,
         text=True,

@@ -6,13 +6,13 @@ import os
 import random
 import signal
 import socket
-import subprocess
 import sys
 import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from tests.support import zygote
 from tests.support.sitl_proc import (
     REPO_ROOT,
     command,
@@ -122,7 +122,7 @@ def test_bad_command_line_is_refused_with_a_clear_message() -> None:
     ]
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))
     for args, text in cases:
-        res = subprocess.run(
+        res = zygote.run(
             [sys.executable, "-m", "sitl.cli", *args],
             capture_output=True,
             text=True,
