@@ -84,15 +84,15 @@ SLOW_REAL_TIME = frozenset(
     }
 )
 
-# The longest tests of all (about a minute each, in real time: the boat follows a line on the
-# real autopilot), started before everything else, each on a worker of its own.
-LONGEST = frozenset(
-    {
-        "test_ardupilot_sitl.py::test_daemon_follows_the_line_on_ardupilot",
-        "test_ardupilot_sitl.py::test_the_case2_line_on_the_motorboat_with_its_rudder_profile",
-        "test_identify_ardupilot.py::test_live_identification_on_the_ardupilot_motorboat",
-    }
-)
+# The longest tests of all (a minute or more each, in real time: the boat follows a line, or runs
+# its identification programme, on the real autopilot), started before everything else, each on
+# a worker of its own, the longest first (seconds measured on a quiet machine): the run cannot
+# end before the last of them, so the longest must not wait for a worker.
+LONGEST = {
+    "test_identify_ardupilot.py::test_live_identification_on_the_ardupilot_motorboat": 96.0,
+    "test_ardupilot_sitl.py::test_daemon_follows_the_line_on_ardupilot": 63.0,
+    "test_ardupilot_sitl.py::test_the_case2_line_on_the_motorboat_with_its_rudder_profile": 63.0,
+}
 
 
 def _name(item: pytest.Item) -> str:
@@ -127,8 +127,9 @@ def _shares_a_module_fixture(item: pytest.Item) -> bool:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Order the run by :func:`_start_rank` (within a rank, the order of collection) and group
-    it for xdist: the CPU-heavy tests in one group (the block comment above).
+    """Order the run by :func:`_start_rank` (within a rank, the order of collection, the
+    LONGEST by their length) and group it for xdist: the CPU-heavy tests in one group (the
+    block comment above).
 
     A module with a module-scoped fixture stays in one piece, at the rank of its earliest
     test, and on one worker (an ``xdist_group`` of its own, or the CPU group if it holds a
@@ -150,6 +151,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         else:
             units.append([item])
     ranks: list[list[list[pytest.Item]]] = [[] for _ in range(6)]
+    units.sort(key=lambda unit: -max(LONGEST.get(_name(item), 0.0) for item in unit))
     for unit in units:
         rank = min(_start_rank(item) for item in unit)
         ranks[rank].append(unit)
