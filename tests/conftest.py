@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 from collections.abc import Iterator
 
@@ -164,3 +165,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for item in unit:
             item.add_marker(pytest.mark.xdist_group(group))
     items[:] = [item for rank in ranks for unit in rank for item in unit]
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """What collection built (the modules, the items, their fixtures) lives for the session:
+    kept out of the cyclic collector's full passes, which otherwise walk all of it again and
+    again while the tests allocate (``gc.freeze``)."""
+    gc.collect()
+    gc.freeze()
