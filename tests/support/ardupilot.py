@@ -49,6 +49,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
+from tests.support import zygote
 from tests.support.daemon_proc import DaemonProcess, start_daemon
 
 ENV_VAR = "ARDUPILOT_SITL"
@@ -244,7 +245,7 @@ class ArduPilotSitl:
 
     def popen(self, argv: list[str], **kwargs: Any) -> subprocess.Popen[Any]:
         """A subprocess in this namespace; it is stopped at tear-down."""
-        proc = subprocess.Popen([*self.nsenter_argv(), *argv], **kwargs)
+        proc = zygote.Popen([*self.nsenter_argv(), *argv], **kwargs)
         self.children.append(proc)
         return proc
 

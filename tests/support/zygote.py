@@ -238,6 +238,19 @@ def _send(conn: socket.socket, obj: dict[str, Any]) -> None:
         conn.send(json.dumps(obj).encode())
 
 
+def _enter_netns(pid: int) -> None:
+    """setns(2) into the network namespace of ``pid`` (this process has one thread)."""
+    import ctypes
+
+    fd = os.open(f"/proc/{pid}/ns/net", os.O_RDONLY)
+    try:
+        if ctypes.CDLL(None, use_errno=True).setns(fd, 0x40000000) != 0:  # CLONE_NEWNET
+            err = ctypes.get_errno()
+            raise OSError(err, f"setns into the network namespace of {pid}: {os.strerror(err)}")
+    finally:
+        os.close(fd)
+
+
 def _run_child(req: dict[str, Any]) -> None:
     """In the forked child: become the requested process, then run the module as __main__."""
     import builtins
@@ -253,6 +266,8 @@ def _run_child(req: dict[str, Any]) -> None:
         for fd in set(fds):
             if fd > 2:
                 os.close(fd)
+        if req["netns_pid"] is not None:  # what nsenter -t PID -n does before its exec
+            _enter_netns(req["netns_pid"])
         os.chdir(req["cwd"])
         if req["start_new_session"]:
             os.setsid()
@@ -410,18 +425,23 @@ def shutdown() -> None:
 atexit.register(shutdown)
 
 
-def _entry(args: Any) -> tuple[str, list[str]] | None:
-    """(module, its arguments) if ``args`` is ``[sys.executable, '-m', ENTRY, ...]``."""
+def _entry(args: Any) -> tuple[str, list[str], int | None] | None:
+    """(module, its arguments, the pid whose network namespace to enter or None) if ``args``
+    is ``[sys.executable, '-m', ENTRY, ...]``, or that after ``nsenter -t PID -n --`` (how the
+    ArduPilot tests start a command in the autopilot's namespace: tests/support/ardupilot.py)."""
     if isinstance(args, (str, bytes, os.PathLike)):
         return None
     argv = [a if isinstance(a, str) else os.fsdecode(a) for a in args]
+    netns = None
+    if argv[:2] == ["nsenter", "-t"] and argv[3:5] == ["-n", "--"] and argv[2:3][0].isdigit():
+        netns, argv = int(argv[2]), argv[5:]
     if (
         len(argv) >= 3
         and argv[0] == sys.executable
         and argv[1] == "-m"
         and argv[2] in ENTRY_MODULES
     ):
-        return argv[2], argv[3:]
+        return argv[2], argv[3:], netns
     return None
 
 
@@ -489,6 +509,7 @@ class Popen(subprocess.Popen):  # type: ignore[type-arg]
             "cwd": os.path.abspath(os.fspath(cwd)) if cwd is not None else os.getcwd(),
             "env": child_env,
             "start_new_session": bool(start_new_session),
+            "netns_pid": entry[2],
         }
         fds = [p2cread if p2cread != -1 else 0, c2pwrite if c2pwrite != -1 else 1,
                errwrite if errwrite != -1 else 2]  # fmt: skip
