@@ -140,9 +140,21 @@ async def wait_for(clock: Clock, aw: Awaitable[T], timeout: float) -> T:
 
 
 async def settle(rounds: int = 20) -> None:
-    """Let ready tasks run: a few passes of the event loop with nothing else to wait for."""
+    """Let ready tasks run: passes of the event loop, at most ``rounds``, until two passes in a
+    row found nothing else ready (every other task blocked on a sleeper, a future, I/O: the
+    second pass also polls the selector, for what a socket holds already).
+
+    :class:`FakeClock` settles after every wake-up; with always ``rounds`` passes, the empty
+    ones were about a quarter of the CPU of the tests on fake time. Loops without asyncio's
+    ready queue (``_ready``) get all ``rounds``.
+    """
+    ready = getattr(asyncio.get_running_loop(), "_ready", None)
+    idle = 0
     for _ in range(rounds):
         await asyncio.sleep(0)
+        idle = idle + 1 if ready is not None and not ready else 0
+        if idle == 2:
+            return
 
 
 # --------------------------------------------------------------------------- tick schedule
