@@ -56,10 +56,14 @@ lint: setup
 # The suite mostly waits in real time (daemons, usv-sitl and ArduPilot on loopback), so it runs
 # more workers than cores: TEST_WORKERS. They take the tests one at a time in the order
 # tests/conftest.py gives (the long ones first), the tests sharing a module fixture together
-# (loadgroup). The suite starts a few hundred Python processes; with PYTHONDONTWRITEBYTECODE
-# set each would compile the project's modules again, so the test run writes bytecode, into
-# .venv/pycache (`make clean` removes it with the venv).
-TEST_WORKERS ?= 4
+# (loadgroup). Eight: the five longest (ArduPilot, a minute or more of real time each, little
+# CPU) and the CPU-heavy group each hold a worker from the start, and two more take the other
+# real-time tests meanwhile, so the CPU is busy while the autopilot runs. The suite starts a
+# few hundred Python processes; with PYTHONDONTWRITEBYTECODE set each would compile the
+# project's modules again, so the test run writes bytecode, into .venv/pycache (`make clean`
+# removes it with the venv). Most of those processes fork from one interpreter per worker that
+# has imported numpy and the MAVLink dialect already (tests/support/zygote.py).
+TEST_WORKERS ?= 8
 test: setup lint
 	@PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=$(abspath $(VENV))/pycache \
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder \

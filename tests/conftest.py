@@ -47,6 +47,8 @@ def _stop_the_zygote() -> Iterator[None]:
 # from both kinds: eight real-time tests failed their bounds. So the CPU-bound tests below run as
 # one xdist group, one after another on one worker (one core at most), started first with the
 # longest real-time tests; the other workers take the real-time tests, then the short rest.
+# With eight workers (the Makefile's TEST_WORKERS) the five LONGEST and the CPU group start on
+# six of them, and the other two take the real-time tests from the start.
 # Only the order and the grouping depend on these lists: a test renamed here still runs.
 
 # CPU-bound tests without a real-time marker, 2-5 s of CPU each on a quiet core (file::function).
