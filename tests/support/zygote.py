@@ -36,6 +36,8 @@ script runs, the README's commands in a clean tree) keep ``subprocess`` and exec
 in the docstring of :func:`run`. Any request the zygote cannot serve
 faithfully (another program, ``pass_fds``, ``preexec_fn``, a different environment at import,
 no zygote) is started by ``subprocess.Popen``'s own exec, so a test never depends on it.
+``USV_TEST_ZYGOTE=0`` in the environment execs everything (to compare; tests/test_zygote.py,
+which checks the zygote itself, then fails).
 """
 
 from __future__ import annotations
@@ -449,6 +451,11 @@ class Popen(subprocess.Popen):  # type: ignore[type-arg]
     """``subprocess.Popen``; ``python -m`` of an entry module is forked from the zygote."""
 
     _zconn: socket.socket | None = None
+
+    @property
+    def forked(self) -> bool:
+        """Whether the zygote forked this process (else it was exec'd, as subprocess does)."""
+        return self._zconn is not None
 
     def _execute_child(  # type: ignore[override]
         self,
