@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.support import zygote
 from tests.support.sitl_proc import mavlink_listener, run_sitl, wait_msg
 from usv_companion.mission.geodesy import great_circle_m
 from usv_companion.mission.loader import load_mission
@@ -30,7 +31,7 @@ CASE2 = REPO / "missions" / "paper-case2-line.yaml"
 
 
 def cli(*argv: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "usv_companion.cli", *argv], cwd=str(cwd),
+    return zygote.run([sys.executable, "-m", "usv_companion.cli", *argv], cwd=str(cwd),
                           capture_output=True, text=True, timeout=120)  # fmt: skip
 
 
@@ -59,7 +60,7 @@ def test_qgc_rover_plan_plots(tmp_path: Path) -> None:
 
 
 def test_run_takes_a_plan_as_its_mission() -> None:
-    proc = subprocess.Popen(
+    proc = zygote.Popen(
         [sys.executable, "-m", "usv_companion.cli", "run", "--connect", "udpin:127.0.0.1:0",
          "--mission", str(QGC_ROVER)],
         cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -170,7 +171,7 @@ def test_show_columns_line_up_and_never_say_minus_zero() -> None:
 def test_an_error_line_and_the_next_note_are_separate_lines(tmp_path: Path) -> None:
     # notes go to stderr, errors to stdout: each line must be one write, so merged streams
     # never read "...in the missionnote: ..."
-    done = subprocess.run(
+    done = zygote.run(
         [sys.executable, "-m", "usv_companion.cli", "mission", "validate", str(QGC_ROVER),
          str(WORLD / "rover-test-rally.txt")],
         cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=120,

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.support import zygote
 from tests.support.fake_rig import FakeRig, run_fake
 from usv_companion.daemon.statustext import StatusTextJoiner
 from usv_companion.mavlink.link import mavlink2
@@ -148,7 +149,7 @@ def test_engaging_logs_where_on_the_path_it_starts_without_none() -> None:
 
 
 def _start_run(*extra: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(
+    return zygote.Popen(
         [sys.executable, "-m", "usv_companion.cli", "run", "--connect", "udpin:127.0.0.1:0",
          "--mission", str(CASE2), *extra],
         cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -194,7 +195,7 @@ def test_run_without_a_vehicle_says_it_waits_for_a_heartbeat_and_reports_once(
 
 
 def test_simulate_prints_never_rather_than_after_never() -> None:
-    done = subprocess.run(
+    done = zygote.run(
         [sys.executable, "-m", "usv_companion.cli", "simulate", str(CASE2), "--duration", "1"],
         cwd=str(REPO), capture_output=True, text=True, timeout=120,
     )  # fmt: skip
