@@ -606,10 +606,19 @@ def run(
     """``subprocess.run`` over :class:`Popen` (the same body as the standard library's).
 
     The tests that keep ``subprocess`` and exec, because they check a fresh interpreter or the
-    installed commands themselves: test_cli_lazy (what ``import usv_companion.cli`` loads),
-    test_pure_core (what importing each pure module loads), test_newcomer_* (the README's
-    commands, the console scripts, a clean tree), the ArduPilot tests' daemons (started
-    through ``nsenter`` into the autopilot's network namespace), and ``mavproxy.py``.
+    installed commands themselves: test_cli_lazy (what ``import usv_companion.cli`` loads, in
+    ``python -c``), test_pure_core (what importing each pure module loads, its own fork
+    server from a bare interpreter), test_newcomer_cli (the installed console scripts and the
+    wheel, as a user runs them), test_newcomer_demo_signals (``demo`` and its children under
+    SIGTERM/SIGHUP/SIGINT, the README's main job), test_newcomer_makefile (``make`` and venvs),
+    test_systemd_unit (systemd's tools), and the programs that are not ours (``mavproxy.py``,
+    ``ardurover``, ``pip``). ``demo`` itself starts usv-sitl and the daemon by exec, as in
+    service.
+
+    A forked child is reaped by the zygote as soon as it exits, so its pid is free again a
+    moment before the test reads the exit status (an exec'd child stays a zombie until
+    waited for); signalling an exited child through :meth:`Popen.send_signal` is still a no-op
+    once the status has arrived, as in ``subprocess``.
     """
     if input is not None:
         if kwargs.get("stdin") is not None:
