@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import gc
 import os
 from collections.abc import Iterator
 
+# numpy's BLAS starts a thread per core at import, in every test process and in each of the
+# couple of hundred interpreters the tests start, and those threads spin: about 0.05 s of CPU a
+# start, for matrices far too small to gain from them. Set before anything imports numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import pytest
+
+from tests.support import zygote
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -22,6 +30,14 @@ def _private_state_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[No
         os.environ["XDG_STATE_HOME"] = old
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _stop_the_zygote() -> Iterator[None]:
+    """The test process's zygote (tests/support/zygote.py), started by the first test that
+    runs a command, is stopped with the session."""
+    yield
+    zygote.shutdown()
+
+
 # The order of a run, and who runs next to whom (pytest-xdist)
 #
 # The suite mostly waits in real time, so `make test` runs more workers than cores. Two kinds of
@@ -31,6 +47,8 @@ def _private_state_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[No
 # from both kinds: eight real-time tests failed their bounds. So the CPU-bound tests below run as
 # one xdist group, one after another on one worker (one core at most), started first with the
 # longest real-time tests; the other workers take the real-time tests, then the short rest.
+# With eight workers (the Makefile's TEST_WORKERS) the five LONGEST and the CPU group start on
+# six of them, and the other two take the real-time tests from the start.
 # Only the order and the grouping depend on these lists: a test renamed here still runs.
 
 # CPU-bound tests without a real-time marker, 2-5 s of CPU each on a quiet core (file::function).
@@ -69,15 +87,15 @@ SLOW_REAL_TIME = frozenset(
     }
 )
 
-# The longest tests of all (about a minute each, in real time: the boat follows a line on the
-# real autopilot), started before everything else, each on a worker of its own.
-LONGEST = frozenset(
-    {
-        "test_ardupilot_sitl.py::test_daemon_follows_the_line_on_ardupilot",
-        "test_ardupilot_sitl.py::test_the_case2_line_on_the_motorboat_with_its_rudder_profile",
-        "test_identify_ardupilot.py::test_live_identification_on_the_ardupilot_motorboat",
-    }
-)
+# The longest tests of all (a minute or more each, in real time: the boat follows a line, or runs
+# its identification programme, on the real autopilot), started before everything else, each on
+# a worker of its own, the longest first (seconds measured on a quiet machine): the run cannot
+# end before the last of them, so the longest must not wait for a worker.
+LONGEST = {
+    "test_identify_ardupilot.py::test_live_identification_on_the_ardupilot_motorboat": 96.0,
+    "test_ardupilot_sitl.py::test_daemon_follows_the_line_on_ardupilot": 63.0,
+    "test_ardupilot_sitl.py::test_the_case2_line_on_the_motorboat_with_its_rudder_profile": 63.0,
+}
 
 
 def _name(item: pytest.Item) -> str:
@@ -112,8 +130,9 @@ def _shares_a_module_fixture(item: pytest.Item) -> bool:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Order the run by :func:`_start_rank` (within a rank, the order of collection) and group
-    it for xdist: the CPU-heavy tests in one group (the block comment above).
+    """Order the run by :func:`_start_rank` (within a rank, the order of collection, the
+    LONGEST by their length) and group it for xdist: the CPU-heavy tests in one group (the
+    block comment above).
 
     A module with a module-scoped fixture stays in one piece, at the rank of its earliest
     test, and on one worker (an ``xdist_group`` of its own, or the CPU group if it holds a
@@ -135,6 +154,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         else:
             units.append([item])
     ranks: list[list[list[pytest.Item]]] = [[] for _ in range(6)]
+    units.sort(key=lambda unit: -max(LONGEST.get(_name(item), 0.0) for item in unit))
     for unit in units:
         rank = min(_start_rank(item) for item in unit)
         ranks[rank].append(unit)
@@ -147,3 +167,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for item in unit:
             item.add_marker(pytest.mark.xdist_group(group))
     items[:] = [item for rank in ranks for unit in rank for item in unit]
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """What collection built (the modules, the items, their fixtures) lives for the session:
+    kept out of the cyclic collector's full passes, which otherwise walk all of it again and
+    again while the tests allocate (``gc.freeze``)."""
+    gc.collect()
+    gc.freeze()
