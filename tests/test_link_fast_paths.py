@@ -86,7 +86,7 @@ def test_send_all_writes_one_datagram_of_whole_frames_each_recorded() -> None:
         inbox = Inbox()
         link = Link(parse_endpoint(f"udpin:{LOOPBACK}:0"), 255, 191, inbox)
         recorded: list[bytes] = []
-        link.recorder = recorded.append
+        link.recorder = lambda frame, _t: recorded.append(frame)
         await link.open()
         assert link.local_address is not None
         vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

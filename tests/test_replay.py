@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import re
 import struct
 import subprocess
 import sys
@@ -57,6 +58,11 @@ def test_replay_reproduces_the_run_log_and_the_recorded_setpoints(recorded: Path
     p = _replay(str(recorded / "run.tlog"), "--mission", str(CASE2), "--out", str(out), "--compare")
     assert p.returncode == 0, p.stdout + p.stderr
     assert "compare: PASS" in p.stdout and "cross-track |y_e|: RMS" in p.stdout
+    # the tlog carries the instants the daemon used (receive stamps, the tick's start): the
+    # replayed PWM is the recorded one, to the microsecond of a stamp's rounding
+    for ch in ("chan1_raw", "chan3_raw"):
+        m = re.search(rf"compare {ch}: max (\d+) us", p.stdout)
+        assert m is not None and int(m.group(1)) <= 1, p.stdout
     run, rep = _rows(recorded / "run.csv"), _rows(out)
     assert list(rep[0]) == [*LOG_COLUMNS, *DAEMON_COLUMNS]
     assert len(rep) == len(run)  # one replayed set-point per tick the daemon logged

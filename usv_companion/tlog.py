@@ -20,7 +20,9 @@ import struct
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
+from .clock import Clock
 from .errors import UsvError
 
 __all__ = ["TLOG_KEEP", "TLOG_PREFIX", "TlogWriter", "stamp"]
@@ -63,15 +65,30 @@ class TlogWriter:
         self._thread = threading.Thread(target=self._run, name="tlog", daemon=True)
         self._thread.start()
 
-    def record(self, frame: bytes) -> None:
-        """Keep one frame, stamped now (wall clock); never blocks."""
+    def record(self, frame: bytes, t_us: int | None = None) -> None:
+        """Keep one frame, stamped ``t_us`` (µs since the Unix epoch; None: now, wall clock);
+        never blocks."""
         if self._closed:
             return
         if len(self._pending) >= self.max_pending:
             self.dropped += 1
             return
-        self._pending.append(stamp(time.time_ns() // 1000, bytes(frame)))
+        if t_us is None:
+            t_us = time.time_ns() // 1000
+        self._pending.append(stamp(t_us, bytes(frame)))
         self.frames += 1
+
+    def recorder(self, clock: Clock) -> Callable[[bytes, float], None]:
+        """A :attr:`usv_companion.mavlink.link.Link.recorder`: frames stamped with the time
+        the link gives (``clock`` time), carried onto the wall clock by the offset between the
+        two measured now, once, so the stamps keep the clock's intervals exactly."""
+        offset_us = time.time_ns() // 1000 - round(clock.now() * 1e6)
+        record = self.record
+
+        def rec(frame: bytes, t: float) -> None:
+            record(frame, round(t * 1e6) + offset_us)
+
+        return rec
 
     def _write_pending(self) -> None:
         pending = self._pending

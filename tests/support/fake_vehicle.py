@@ -117,7 +117,8 @@ class MemoryLink:
     def mavlink_objects(self) -> list[Any]:
         return [self._mav, self._in]
 
-    def send(self, msg: MAVMessage) -> bool:
+    def send(self, msg: MAVMessage, at: float | None = None) -> bool:
+        """As :meth:`Link.send` (``at`` is the recorder's time; nothing records here)."""
         self._mav.send(msg)
         data = self._out.data
         self.stats["sent"] += 1

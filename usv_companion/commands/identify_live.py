@@ -291,7 +291,7 @@ class LiveFlight:
             from ..tlog import TlogWriter
 
             tlog = TlogWriter(opts.tlog)
-            self.link.recorder = tlog.record
+            self.link.recorder = tlog.recorder(self.clock)
         await self.link.open()
         link_task = asyncio.ensure_future(self.link.run())
         hb_task = asyncio.ensure_future(self._heartbeats())

@@ -27,14 +27,17 @@ mission's top speed, the ``guided_max_yaw_rate`` of 1 rad/s). The exit code is 1
 field's RMS difference exceeds ``--tolerance`` (default 2.5 %) or its max exceeds
 ``--max-tolerance`` (default 30 %), 0 otherwise, 2 on an unreadable log or mission.
 
-Why those (measured on Case 2, manual-rc, 6 s after engagement): the same version replaying its
-own log agrees to an RMS of 0.06-0.47 % and a max of 0.6-4.8 % on an idle machine, and to an
-RMS of 1.33 % and a max of 18.6 % (93 us of PWM) with the machine loaded (load average 7 on 2
-cores). Not exactly, because a frame that arrived just before a tick may reach the daemon's
-receive task only after it (the replay cannot see that race, and under load it hits more
-ticks); the differences sit in the first 0.8 s after engagement, where the paper's gains make
-tau_r steepest. A changed law shows above that: k1 = 3 instead of 10 gives an RMS of 5.9 %
-(ch3) on the same log. A change smaller than about 2.5 % RMS is not caught.
+Why those: the daemon's .tlog stamps each received frame with the receive time its message was
+handled with and each set-point with its tick's start, the control instant the law predicted
+to (:mod:`usv_companion.mavlink.link`, Recording), in the order they crossed the link. So the
+same version replaying its own log sees the ages the daemon saw and agrees to the microsecond
+of PWM (measured on Case 2, manual-rc, 6 s after engagement, with three busy loops on the 2
+cores: max 0 us in every run). Before, frames were stamped when written to the log, 0.3-3.8 ms
+off the instants the daemon used; in the first 0.8 s after engagement (r up to 5 rad/s, where
+the paper's gains make tau_r steepest) that gave an RMS of up to 1.3 % and a max of 18.6 %
+under load. A changed law shows far above that: k1 = 3 instead of 10 gives an RMS of 5.9 %
+(ch3) on the same log. The tolerances stay wide for a GCS's log, whose stamps are its own
+receive times. A log of another version replays with that version's stamps.
 Not replayed: takeovers and re-engagement, the current observer.
 """
 

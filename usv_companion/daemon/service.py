@@ -300,7 +300,7 @@ class Daemon:
         if tx is None or link is None or not tx.empty():
             self.queue_message(msg, tick_start)
             return
-        if link.send(msg) and link.last_send_time is not None:
+        if link.send(msg, at=tick_start) and link.last_send_time is not None:
             self.stats.send_latency.add(link.last_send_time - tick_start)
 
     def _send_all_from_tick(self, msgs: list[MAVMessage]) -> None:
@@ -344,7 +344,7 @@ class Daemon:
             self.hooks.configure_link(self.link)
         if self.cfg.tlog:
             self.tlog = TlogWriter(self.cfg.tlog)
-            self.link.recorder = self.tlog.record
+            self.link.recorder = self.tlog.recorder(self.clock)
             log.info("tlog: %s", self.cfg.tlog)
         try:
             await self.link.open()

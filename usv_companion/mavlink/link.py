@@ -30,7 +30,11 @@ whoever sent last, so a flood from another address cannot redirect the set-point
 
 Recording: when :attr:`Link.recorder` is set (the daemon's .tlog, :mod:`usv_companion.tlog`), it
 gets the raw bytes of every frame parsed (BAD_DATA excepted) and of every frame written, in the
-event loop, in the order they crossed the link; it must not block (the tlog queues them).
+event loop, in the order they crossed the link, each with the clock time it stands for: a
+received frame's receive stamp (the one its message is handled with), a sent frame's ``at``
+(:meth:`Link.send`: a set-point's control instant, the tick's start), else the time of the
+write. So a replay of the log sees the ages the daemon saw, to the microsecond
+(``usv-companion replay``). It must not block (the tlog queues them).
 
 Signing: :meth:`Link.setup_signing` gives the key to pymavlink's own MAVLink 2 signing on the
 sending side and on every parser (see the signing issue for how keys are loaded).
@@ -194,9 +198,10 @@ class Link:
         self.local_address: tuple[str, int] | None = None
         self.stats: Counter[str] = Counter()
         self.last_send_time: float | None = None  # clock time just after the last write
+        self._send_at: float | None = None  # the recorder's time of the frame being sent
         self.last_send_ok = False
         # raw frame bytes, both directions, for the .tlog; must not block (see the docstring)
-        self.recorder: Callable[[bytes], None] | None = None
+        self.recorder: Callable[[bytes, float], None] | None = None
         self._setups: list[Callable[[Any, bool], None]] = []
         self._udp_parsers: OrderedDict[Any, Any] = OrderedDict()
         self._stream_parser: Any = None
@@ -465,7 +470,7 @@ class Link:
             if mtype != "BAD_DATA" and not mtype.startswith("UNKNOWN"):
                 self._learn_peer(msg, addr)
             if rec is not None:
-                self._record_rx(rec, msg)
+                self._record_rx(rec, msg, t)
             self.on_message(msg, t)
         # A UDP datagram carries whole frames; a partial frame left over is garbage.
         if parser.buf_len() > 0:
@@ -510,16 +515,16 @@ class Link:
         rec = self.recorder
         for msg in self._parse(parser, data):
             if rec is not None:
-                self._record_rx(rec, msg)
+                self._record_rx(rec, msg, t)
             self.on_message(msg, t)
 
     @staticmethod
-    def _record_rx(rec: Callable[[bytes], None], msg: MAVMessage) -> None:
+    def _record_rx(rec: Callable[[bytes, float], None], msg: MAVMessage, t: float) -> None:
         if msg.get_type() == "BAD_DATA":
             return
         buf = msg.get_msgbuf()
         if buf:
-            rec(bytes(buf))
+            rec(bytes(buf), t)
 
     def _parse(self, parser: Any, data: bytes) -> list[MAVMessage]:
         try:
@@ -586,8 +591,9 @@ class Link:
         self.last_send_time = self.clock.now()
         self.stats["tx bytes"] += len(buf)
         if self.recorder is not None:
+            at = self.last_send_time if self._send_at is None else self._send_at
             for frame in frames or (buf,):
-                self.recorder(bytes(frame))
+                self.recorder(bytes(frame), at)
 
     def _udp_write(self, transport: asyncio.DatagramTransport, buf: bytes, dest: Any) -> None:
         """One datagram: straight to the socket when the transport has nothing queued (what
@@ -713,13 +719,21 @@ class Link:
             return False
         return True
 
-    def send(self, msg: MAVMessage) -> bool:
+    def send(self, msg: MAVMessage, at: float | None = None) -> bool:
         """Pack ``msg`` with our identity (sequence, signing) and write it without blocking.
+
+        ``at``: the clock time the message stands for, given to the recorder (a set-point's
+        control instant; None: the time of the write).
 
         Returns True when the bytes were handed to the operating system (or queued on a
         stream); False when there is nowhere to send them yet.
         """
-        if not self._mav_send(msg):
+        self._send_at = at
+        try:
+            sent = self._mav_send(msg)
+        finally:
+            self._send_at = None
+        if not sent:
             return False
         if self.last_send_ok:
             self.stats["tx messages"] += 1
