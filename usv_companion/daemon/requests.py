@@ -102,9 +102,7 @@ class Requests:
         p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
 
         def message(attempt: int) -> MAVMessage:  # confirmation = the attempt number
-            return mavlink2.MAVLink_command_long_message(
-                target[0], target[1], command, attempt, *p
-            )
+            return mavlink2.MAVLink_command_long_message(target[0], target[1], command, attempt, *p)
 
         return await self._ask(self._acks, command, message, timeout, retries)
 
