@@ -65,6 +65,46 @@ def test_writer_output_reads_back_with_mavutil(tmp_path: Path) -> None:
     assert t_before - 1e-3 <= stamps[0] and stamps[-1] <= t_after + 1e-3
 
 
+class _Clock:
+    """A monotonic clock the test sets (the daemon's clock time a frame is given with)."""
+
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def now(self) -> float:
+        return self.t
+
+
+def test_recorder_stamps_the_links_instants_and_follows_a_wall_clock_step(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Frames keep the clock's intervals to the microsecond (the instants the daemon used,
+    whenever the frame reaches the writer); a step of the wall clock (NTP setting the time
+    after start) moves the stamps after it onto the new date."""
+    from pymavlink.dialects.v20 import ardupilotmega as m2
+
+    from usv_companion import tlog
+
+    wall = {"ns": 1_700_000_000_000_000_000}
+    monkeypatch.setattr(tlog.time, "time_ns", lambda: wall["ns"])
+    a = m2.MAVLink(None, srcSystem=VEHICLE_SYSID, srcComponent=1)
+    clock = _Clock(500.0)
+    w = TlogWriter(str(tmp_path / "x.tlog"))
+    rec = w.recorder(clock)
+    clock.t = 500.2  # the frames are recorded later than the instants they stand for
+    wall["ns"] += 200_000_000
+    rec(a.heartbeat_encode(10, 3, 0, 0, 4).pack(a), 500.0123)
+    rec(a.heartbeat_encode(10, 3, 0, 1, 4).pack(a), 500.0324)
+    wall["ns"] += 3600 * 10**9  # the wall clock is set an hour on
+    rec(a.heartbeat_encode(10, 3, 0, 2, 4).pack(a), 500.0525)
+    rec(a.heartbeat_encode(10, 3, 0, 3, 4).pack(a), 500.0726)
+    w.close()
+    us = [round(m._timestamp * 1e6) for m in _read(tmp_path / "x.tlog")]
+    t0 = 1_700_000_000_000_000  # the wall clock's µs at clock time 500.0
+    assert us[0] == t0 + 12_300 and us[1] - us[0] == 20_100
+    assert us[2] == t0 + 3_600_000_000 + 52_500 and us[3] - us[2] == 20_100
+
+
 def test_a_full_queue_drops_and_counts(tmp_path: Path) -> None:
     w = TlogWriter(str(tmp_path / "y.tlog"), max_pending=0)
     w.record(b"\xfe\x00")

@@ -5,6 +5,7 @@ start faithfully is exec'd."""
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -80,3 +81,29 @@ def test_what_the_zygote_cannot_start_faithfully_is_execd() -> None:
 def test_a_missing_cwd_is_the_error_subprocess_raises(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError):
         zygote.run([*CLI, "--version"], cwd=str(tmp_path / "gone"), env=ENV)
+
+
+def test_a_child_no_test_stopped_is_stopped_and_named_when_the_session_ends(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    """The rule "every process a test starts, it stops", kept by the zygote when a test breaks
+    it: at shutdown the child gets SIGTERM (SIGKILL after LEAK_GRACE_S), no 30 s stall, and
+    its pid and command are printed."""
+    argv = [sys.executable, "-m", "sitl.cli", "--out", "udp:127.0.0.1:9"]
+    env = dict(ENV, PYTHONUNBUFFERED="1")
+    p = zygote.Popen(argv, env=env, stdout=subprocess.PIPE, text=True, cwd=str(REPO))
+    try:
+        assert p.forked
+        assert p.stdout is not None and p.stdout.readline().startswith("usv-sitl ready")
+        pidfd = os.pidfd_open(p.pid)  # the child itself, whatever reuses its pid later
+        try:
+            zygote.shutdown()  # as at the session's end, with the child still running
+            ready, _, _ = select.select([pidfd], [], [], zygote.LEAK_GRACE_S + 10.0)
+            assert ready, "the leaked child still runs after the zygote stopped"
+        finally:
+            os.close(pidfd)
+    finally:
+        if p.stdout is not None:
+            p.stdout.close()
+    err = capfd.readouterr().err
+    assert f"stopped a leaked {p.pid} " in err and "sitl.cli" in err

@@ -32,6 +32,7 @@ FLUSH_S = 0.25  # the writer thread writes what has gathered this often (s)
 TLOG_KEEP = 20  # default-named .tlog files kept in their directory (newest)
 TLOG_PREFIX = "usv"  # default names: usv-YYYYmmdd-HHMMSS.tlog (usv_companion.logfiles)
 _STAMP = struct.Struct(">Q")
+STEP_US = 1_000_000  # a wall-clock step larger than this re-measures a recorder's offset (µs)
 
 
 def stamp(t_us: int, frame: bytes) -> bytes:
@@ -81,11 +82,20 @@ class TlogWriter:
     def recorder(self, clock: Clock) -> Callable[[bytes, float], None]:
         """A :attr:`usv_companion.mavlink.link.Link.recorder`: frames stamped with the time
         the link gives (``clock`` time), carried onto the wall clock by the offset between the
-        two measured now, once, so the stamps keep the clock's intervals exactly."""
+        two, so the stamps keep the clock's intervals exactly.
+
+        The offset is measured at the start and again whenever the wall clock has stepped by
+        more than ``STEP_US`` against it (a companion computer without a real-time clock whose
+        time NTP or GPS sets after the daemon started): the log then carries the true date on,
+        as the GCS's log and the autopilot's do."""
         offset_us = time.time_ns() // 1000 - round(clock.now() * 1e6)
         record = self.record
 
         def rec(frame: bytes, t: float) -> None:
+            nonlocal offset_us
+            now_us = time.time_ns() // 1000 - round(clock.now() * 1e6)
+            if abs(now_us - offset_us) > STEP_US:
+                offset_us = now_us
             record(frame, round(t * 1e6) + offset_us)
 
         return rec

@@ -45,8 +45,10 @@ from __future__ import annotations
 import atexit
 import contextlib
 import json
+import math
 import os
 import select
+import signal
 import socket
 import subprocess
 import sys
@@ -70,6 +72,7 @@ _ENV_NAMES = ("LANG", "LANGUAGE")
 _ENV_HANDLED = ("PYTHONPATH", "PYTHONUNBUFFERED")  # rebuilt in the child from its own env
 
 _MAX_MSG = 1 << 20
+LEAK_GRACE_S = 2.0  # at the session's end, a child still running gets SIGTERM, then SIGKILL
 
 
 def _import_env_keys(env: dict[str, str]) -> set[str]:
@@ -169,16 +172,32 @@ def _serve(listen_fd: int) -> dict[str, Any]:
     sel = selectors.DefaultSelector()
     sel.register(listener, selectors.EVENT_READ, "accept")
     sel.register(0, selectors.EVENT_READ, "life")
-    children: dict[int, tuple[int, socket.socket]] = {}  # pidfd -> (pid, connection)
+    children: dict[int, tuple[int, socket.socket, list[str]]] = {}  # pidfd -> pid, conn, argv
     alive = True
+    kill_at: float | None = None  # after the session: when the children still left get SIGKILL
     while alive or children:
-        for key, _ in sel.select():
+        timeout = None if kill_at is None else max(0.0, kill_at - time.monotonic())
+        events = sel.select(timeout)
+        if kill_at is not None and not events and time.monotonic() >= kill_at:
+            for pidfd in children:
+                with contextlib.suppress(OSError):
+                    signal.pidfd_send_signal(pidfd, signal.SIGKILL)
+            kill_at = math.inf
+        for key, _ in events:
             if key.data == "life":
                 if not os.read(0, 4096):  # the test process closed our stdin or died
                     alive = False
                     sel.unregister(0)
                     sel.unregister(listener)
                     listener.close()
+                    # a child still running now is one a test did not stop: stop it (SIGTERM,
+                    # SIGKILL after LEAK_GRACE_S, by pidfd: never another process) and say so
+                    for pidfd, (pid, _, argv) in children.items():
+                        sys.stdout.write(f"leaked {pid} {json.dumps(argv)}\n")
+                        with contextlib.suppress(OSError):
+                            signal.pidfd_send_signal(pidfd, signal.SIGTERM)
+                    sys.stdout.flush()
+                    kill_at = time.monotonic() + LEAK_GRACE_S
             elif key.data == "accept":
                 conn, _ = listener.accept()
                 try:
@@ -212,11 +231,11 @@ def _serve(listen_fd: int) -> dict[str, Any]:
                 for fd in fds:
                     os.close(fd)
                 pidfd = os.pidfd_open(pid)
-                children[pidfd] = (pid, conn)
+                children[pidfd] = (pid, conn, [req["module"], *req["args"]])
                 sel.register(pidfd, selectors.EVENT_READ, "child")
             else:
                 pidfd = key.fd
-                pid, conn = children.pop(pidfd)
+                pid, conn, _ = children.pop(pidfd)
                 sel.unregister(pidfd)
                 os.close(pidfd)
                 _, status, usage = os.wait4(pid, 0)
@@ -379,12 +398,19 @@ class _Zygote:
             assert self.proc.stdin is not None
             self.proc.stdin.close()
             try:
-                self.proc.wait(timeout=30.0)
+                self.proc.wait(timeout=LEAK_GRACE_S + 10.0)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5.0)
         if self.proc.stdout is not None:
+            leaked = [ln.decode().strip() for ln in self.proc.stdout.readlines()]
             self.proc.stdout.close()
+            for ln in leaked:  # a test broke "every process a test starts, it stops"
+                if ln.startswith("leaked "):
+                    print(
+                        f"tests/support/zygote.py: stopped a {ln} (no test stopped it)",
+                        file=sys.__stderr__,
+                    )
         if self.proc.stdin is not None and not self.proc.stdin.closed:
             self.proc.stdin.close()
         with contextlib.suppress(OSError):
