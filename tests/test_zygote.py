@@ -107,3 +107,25 @@ def test_a_child_no_test_stopped_is_stopped_and_named_when_the_session_ends(
             p.stdout.close()
     err = capfd.readouterr().err
     assert f"stopped a leaked {p.pid} " in err and "sitl.cli" in err
+
+
+def test_children_forked_while_others_run_are_forked_too() -> None:
+    """The zygote forks beside children still running (a SITL and its daemon): each is a fork,
+    not an exec fallback after a child that failed to set up."""
+    argv = [sys.executable, "-m", "sitl.cli", "--out", "udp:127.0.0.1:9"]
+    env = dict(ENV, PYTHONUNBUFFERED="1")
+    kw = {"env": env, "stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+    procs = [zygote.Popen(argv, cwd=str(REPO), **kw) for _ in range(2)]
+    try:
+        for p in procs:
+            assert p.forked
+            assert p.stdout is not None and p.stdout.readline().startswith("usv-sitl ready")
+        for p in procs:
+            p.send_signal(signal.SIGTERM)
+            _, err = p.communicate(timeout=10)
+            assert p.returncode == 0 and "Traceback" not in err
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.communicate(timeout=10)

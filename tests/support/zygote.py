@@ -68,7 +68,7 @@ PRELOAD = ("usv_companion.cli", "sitl.cli", "pymavlink.dialects.v20.ardupilotmeg
 
 # Environment read while importing: a child whose values differ from the zygote's is exec'd.
 _ENV_PREFIXES = ("PYTHON", "LC_", "MAVLINK", "OPENBLAS", "OMP_", "MKL_", "NUMPY")
-_ENV_NAMES = ("LANG", "LANGUAGE")
+_ENV_NAMES = ("LANG", "LANGUAGE", "TZ")  # TZ: time.tzname is set at import
 _ENV_HANDLED = ("PYTHONPATH", "PYTHONUNBUFFERED")  # rebuilt in the child from its own env
 
 _MAX_MSG = 1 << 20
@@ -218,7 +218,7 @@ def _serve(listen_fd: int) -> dict[str, Any]:
                     # the child: drop the zygote's sockets, then set up the test's process
                     sel.close()
                     listener.close()
-                    for _, c in children.values():
+                    for _, c, _ in children.values():
                         c.close()
                     for pidfd in children:
                         os.close(pidfd)
@@ -442,12 +442,13 @@ def _get() -> _Zygote | None:
 
 
 def shutdown() -> None:
-    """Stop this process's zygote (its children, if any still run, finish on their own)."""
-    global _zygote
+    """Stop this process's zygote (a child still running gets SIGTERM, then SIGKILL, and is
+    named: see ``LEAK_GRACE_S``); a later command starts a new one."""
+    global _zygote, _pid
     with _lock:
         if _zygote is not None and _pid == os.getpid() and _zygote.ok:
             _zygote.stop()
-        _zygote = None
+        _zygote, _pid = None, None
 
 
 atexit.register(shutdown)

@@ -294,12 +294,21 @@ class Daemon:
 
         The link's writes never block (UDP sendto, or a bounded buffer on streams), so the tick
         writes its own set-point instead of waking the send task for it: one event-loop pass
-        less per tick, in CPU and in latency. Anything already queued goes first, in order.
+        less per tick, in CPU and in latency. Anything already queued (the STATUSTEXT of a
+        transition this tick made, a heartbeat) goes first, in order, written here too: so the
+        set-point is always stamped with the tick's start in the tlog, ahead of any frame
+        received after it (what ``replay`` relies on), and the queued ones with the same
+        instant, keeping the stamps in order.
         """
         tx, link = self._tx, self.link
-        if tx is None or link is None or not tx.empty():
+        if tx is None or link is None:
             self.queue_message(msg, tick_start)
             return
+        while not tx.empty():
+            queued, queued_start = tx.get_nowait()
+            sent = link.send(queued, at=tick_start)
+            if sent and queued_start is not None and link.last_send_time is not None:
+                self.stats.send_latency.add(link.last_send_time - queued_start)
         if link.send(msg, at=tick_start) and link.last_send_time is not None:
             self.stats.send_latency.add(link.last_send_time - tick_start)
 
