@@ -305,11 +305,15 @@ class Daemon:
             self.queue_message(msg, tick_start)
             return
         while not tx.empty():
-            queued, queued_start = tx.get_nowait()
-            sent = link.send(queued, at=tick_start)
-            if sent and queued_start is not None and link.last_send_time is not None:
-                self.stats.send_latency.add(link.last_send_time - queued_start)
-        if link.send(msg, at=tick_start) and link.last_send_time is not None:
+            self._write(link, *tx.get_nowait(), at=tick_start)
+        self._write(link, msg, tick_start, at=tick_start)
+
+    def _write(
+        self, link: Link, msg: MAVMessage, tick_start: float | None, at: float | None = None
+    ) -> None:
+        """Send ``msg`` (``at``: its instant in the tlog, :meth:`Link.send`); a tick's message
+        adds its tick-start -> kernel latency to the statistics."""
+        if link.send(msg, at=at) and tick_start is not None and link.last_send_time is not None:
             self.stats.send_latency.add(link.last_send_time - tick_start)
 
     def _send_all_from_tick(self, msgs: list[MAVMessage]) -> None:
@@ -637,10 +641,7 @@ class Daemon:
         link = self.link
         assert tx is not None and link is not None
         while True:
-            msg, tick_start = await tx.get()
-            ok = link.send(msg)
-            if ok and tick_start is not None and link.last_send_time is not None:
-                self.stats.send_latency.add(link.last_send_time - tick_start)
+            self._write(link, *await tx.get())
 
     async def _heartbeat_task(self) -> None:
         while True:
