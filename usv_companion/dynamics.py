@@ -46,6 +46,16 @@ def _amax(a: Any) -> float:
     return float(np.max(np.abs(a))) if isinstance(a, np.ndarray) else abs(float(a))
 
 
+def _rate_bound(hull: tuple[float, ...], au: float, av: float, ar: float) -> float:
+    """(S1) of :meth:`Plant.rate_bound` from |u|, |v|, |r| (the one place it is written)."""
+    m11, m22, m33, d11, d22, d33 = hull
+    return max(
+        d11 / m11 + m22 * (ar + av) / m11,
+        d22 / m22 + m11 * (ar + au) / m22,
+        d33 / m33 + abs(m11 - m22) * (au + av) / m33,
+    )
+
+
 RK4_STABLE_LH = 2.78 / 2.0  # |lambda| h allowed per RK4 step: the real-axis limit, margin 2 (-)
 MAX_SUBSTEPS = 1000  # most RK4 sub-steps one internal step is split into (-)
 
@@ -129,16 +139,9 @@ class Plant:
         NaN when the state is not finite.
         """
         _x, _y, _psi, u, v, r = state
-        m11, m22, m33, d11, d22, d33 = self._hull
         if isinstance(u, float) and isinstance(v, float) and isinstance(r, float):
-            au, av, ar = abs(u), abs(v), abs(r)  # one boat: no numpy
-        else:
-            au, av, ar = _amax(u), _amax(v), _amax(r)
-        return max(
-            d11 / m11 + m22 * (ar + av) / m11,
-            d22 / m22 + m11 * (ar + au) / m22,
-            d33 / m33 + abs(m11 - m22) * (au + av) / m33,
-        )
+            return _rate_bound(self._hull, abs(u), abs(v), abs(r))  # one boat: no numpy
+        return _rate_bound(self._hull, _amax(u), _amax(v), _amax(r))
 
     def step(self, state: State, tau_u: Any, tau_r: Any, duration: float) -> State:
         """Integrate ``duration`` seconds holding tau, in whole internal steps (ZOH input).
@@ -199,16 +202,9 @@ class Plant:
         m12 = m11 - m22
         x, y, psi, u, v, r = state
         stable = RK4_STABLE_LH
+        hull = self._hull
         for _ in range(n):
-            au, av, ar = abs(u), abs(v), abs(r)
-            lh = (
-                max(
-                    d11 / m11 + m22 * (ar + av) / m11,
-                    d22 / m22 + m11 * (ar + au) / m22,
-                    d33 / m33 + abs(m12) * (au + av) / m33,
-                )
-                * h
-            )
+            lh = _rate_bound(hull, abs(u), abs(v), abs(r)) * h
             if lh > stable and math.isfinite(lh):  # the stiff case: the generic sub-steps
                 x, y, psi, u, v, r = self._substeps((x, y, psi, u, v, r), tau_u, tau_r, h, lh)
                 continue
