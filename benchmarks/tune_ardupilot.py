@@ -221,8 +221,9 @@ def verdict(defaults: Sequence[float], candidate: Sequence[float]) -> Verdict:
 
 def interleaved(names: Sequence[str], repeat: int) -> list[tuple[str, int]]:
     """The run order of a comparison: every candidate once per round (ABAB...), ``repeat``
-    rounds: (name, round) pairs. Two at a time (``--jobs 2``), A and B of a round share the
-    machine's load."""
+    rounds: (name, round) pairs. Two at a time (``--jobs 2``) with two candidates, A and B of
+    a round share the machine's load; with three, the pairs that run together rotate (the
+    defaults ran beside the tuned gains in 2 of 4 rounds of the committed confirmation)."""
     return [(n, k) for k in range(repeat) for n in names]
 
 
