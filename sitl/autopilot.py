@@ -42,6 +42,7 @@ vessel profile (the hull a real operator would have tuned them for); see :func:`
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -279,6 +280,12 @@ class _PI:
         self.integrator = 0.0
 
 
+@functools.cache
+def _rc_names(ch: int) -> tuple[str, str, str, str]:
+    """The names of channel ``ch``'s RCn_MIN, RCn_TRIM, RCn_MAX and RCn_DZ (made once)."""
+    return f"RC{ch}_MIN", f"RC{ch}_TRIM", f"RC{ch}_MAX", f"RC{ch}_DZ"
+
+
 @dataclass
 class _Override:
     value: int = 0  # 0 = no override
@@ -399,7 +406,8 @@ class Autopilot:
         """radio_in of a channel: the live override, else trim (the SITL has no RC receiver)."""
         ov = self._overrides.get(ch)
         timeout = self.params["RC_OVERRIDE_TIME"]
-        trim = int(self.params[f"RC{ch}_TRIM"]) if f"RC{ch}_TRIM" in self.params else 1500
+        trim_name = _rc_names(ch)[1]
+        trim = int(self.params[trim_name]) if trim_name in self.params else 1500
         if ov is None or ov.value == 0 or timeout == 0:
             return trim
         if timeout > 0 and now - ov.time >= timeout:
@@ -408,13 +416,14 @@ class Autopilot:
 
     def _control_in(self, ch: int, high_in: int, now: float) -> int:
         p = self.params
+        rc_min, rc_trim, rc_max, rc_dz = _rc_names(ch)
         return allocation.rover_control_in(
             self.channel_pwm(ch, now),
             high_in,
-            int(p[f"RC{ch}_MIN"]),
-            int(p[f"RC{ch}_TRIM"]),
-            int(p[f"RC{ch}_MAX"]),
-            int(p[f"RC{ch}_DZ"]),
+            int(p[rc_min]),
+            int(p[rc_trim]),
+            int(p[rc_max]),
+            int(p[rc_dz]),
         )
 
     # --- GUIDED targets --------------------------------------------------------------------------

@@ -20,6 +20,7 @@ SET_POSITION_TARGET_LOCAL_NED and SET_ATTITUDE_TARGET, in GUIDED only.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -43,6 +44,8 @@ YAW_IGNORE = 1 << 10
 YAW_RATE_IGNORE = 1 << 11
 ATT_YAW_RATE_IGNORE = 1 << 2  # MAVLINK_SET_ATT_TYPE_MASK_YAW_RATE_IGNORE
 ATT_THROTTLE_IGNORE = 1 << 6  # MAVLINK_SET_ATT_TYPE_MASK_THROTTLE_IGNORE
+# RC_CHANNELS_OVERRIDE chan1_raw..chan16_raw in one C call (50 Hz from a manual-rc daemon)
+_CHANNELS_1_16 = operator.attrgetter(*(f"chan{i}_raw" for i in range(1, 17)))
 
 
 class Commands:
@@ -169,7 +172,7 @@ class Commands:
 
     def on_rc_override(self, link: Link, msg: Any) -> None:
         v = self.vehicle
-        chans = [int(getattr(msg, f"chan{i}_raw")) for i in range(1, 17)]
+        chans = [int(value) for value in _CHANNELS_1_16(msg)]
         if not v.autopilot.handle_rc_override(msg.get_srcSystem(), chans, v.t):
             v.count(f"RC_CHANNELS_OVERRIDE: sysid {msg.get_srcSystem()} is not MAV_GCS_SYSID")
             return

@@ -1,0 +1,76 @@
+"""usv-sitl's lat/lon: one geodetic position per tick, shared by its messages, following the boat.
+
+The server is built in this process as ``usv-sitl`` builds it and ticked by hand; the messages
+are the ones its streams would send that tick (``Streams.build``), compared with pymap3d's
+``ned2geodetic`` of the tick's measured position.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+from collections.abc import Iterator
+
+import pymap3d
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sitl.cli import build_parser, build_server
+from sitl.server import Server
+
+ORIGIN = (63.4389, 10.3990)
+
+
+@contextlib.contextmanager
+def server(*extra: str) -> Iterator[Server]:
+    """A usv-sitl server streaming to a UDP socket of ours on 127.0.0.1 (nobody reads it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        argv = ["--origin", f"{ORIGIN[0]},{ORIGIN[1]}", "--out",
+                f"udp:127.0.0.1:{sink.getsockname()[1]}", *extra]  # fmt: skip
+        srv = build_server(build_parser().parse_args(argv))
+        try:
+            yield srv
+        finally:
+            srv.close()
+
+
+def reference_e7(srv: Server) -> tuple[int, int]:
+    """pymap3d ned2geodetic of the tick's measured position, in degE7."""
+    m = srv.meas
+    lat, lon, _ = pymap3d.ned2geodetic(m.north, m.east, 0.0, *ORIGIN, 0.0)
+    return round(float(lat) * 1e7), round(float(lon) * 1e7)
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ("--initial=0,0,30,1.5,0,4",),  # turning at 1.5 m/s: a new position every tick
+        ("--initial=3,-2,0,0,0,0", "--noise", "0.5"),  # at rest, a new noise draw every tick
+    ],
+)
+def test_gps_raw_int_and_global_position_int_of_a_tick_agree_and_follow_the_boat(extra) -> None:
+    with server(*extra) as srv:
+        seen = set()
+        for _ in range(100):
+            srv.tick()
+            gpi = srv.streams.build(mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+            gps = srv.streams.build(mav.MAVLINK_MSG_ID_GPS_RAW_INT)
+            assert (gpi.lat, gpi.lon) == (gps.lat, gps.lon) == reference_e7(srv)
+            seen.add((gpi.lat, gpi.lon))
+        assert len(seen) > 90  # the position was converted afresh as the boat moved
+
+
+def test_the_position_is_converted_again_when_the_boat_comes_back_after_moving() -> None:
+    with server("--initial=0,0,0,1,0,0") as srv:
+        srv.tick()
+        first = srv.streams.build(mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+        start = srv.world.state
+        for _ in range(50):
+            srv.tick()
+        moved = srv.streams.build(mav.MAVLINK_MSG_ID_GPS_RAW_INT)
+        assert (moved.lat, moved.lon) == reference_e7(srv) != (first.lat, first.lon)
+        srv.world.state = start  # put the boat back where it was
+        srv.meas = srv.world.measure()
+        back = srv.streams.build(mav.MAVLINK_MSG_ID_GPS_RAW_INT)
+        assert (back.lat, back.lon) == reference_e7(srv) == (first.lat, first.lon)
