@@ -1,14 +1,17 @@
-"""usv-sitl's lat/lon: one geodetic position per tick, shared by its messages, following the boat.
+"""usv-sitl's lat/lon: pymap3d's numbers, one conversion per tick, shared, following the boat.
 
-The server is built in this process as ``usv-sitl`` builds it and ticked by hand; the messages
-are the ones its streams would send that tick (``Streams.build``), compared with pymap3d's
-``ned2geodetic`` of the tick's measured position.
+:mod:`sitl.geodesy` runs pymap3d on floats (its numpy-free path); its degE7 integers are
+checked against pymap3d's usual (numpy) ``ned2geodetic``. The server is built in this process
+as ``usv-sitl`` builds it and ticked by hand; the messages are the ones its streams would send
+that tick (``Streams.build``), compared with ``ned2geodetic`` of the tick's measured position.
 """
 
 from __future__ import annotations
 
 import contextlib
+import random
 import socket
+import sys
 from collections.abc import Iterator
 
 import pymap3d
@@ -16,6 +19,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sitl.cli import build_parser, build_server
+from sitl.geodesy import NedToLatLon, pymap3d_on_floats
 from sitl.server import Server
 
 ORIGIN = (63.4389, 10.3990)
@@ -35,11 +39,37 @@ def server(*extra: str) -> Iterator[Server]:
             srv.close()
 
 
+def ned2geodetic_e7(north: float, east: float, lat0: float, lon0: float) -> tuple[int, int]:
+    lat, lon, _ = pymap3d.ned2geodetic(north, east, 0.0, lat0, lon0, 0.0)
+    return round(float(lat) * 1e7), round(float(lon) * 1e7)
+
+
+@pytest.mark.parametrize(
+    "origin",
+    [ORIGIN, (-35.363262, 149.165237), (0.0, 0.0), (0.001, 179.999), (-60.0, -170.0), (85.0, 3.0)],
+)
+def test_degE7_on_floats_are_pymap3d_ned2geodetic_s_within_10_km(origin) -> None:
+    rng = random.Random(f"{origin}")
+    to_e7 = NedToLatLon(*origin).e7
+    points = [(rng.uniform(-1e4, 1e4), rng.uniform(-1e4, 1e4)) for _ in range(3000)]
+    points += [(0.0, 0.0), (0.0, 5.0), (-5.0, 0.0), (1e-9, -1e-9)]
+    mismatches = [p for p in points if to_e7(*p) != ned2geodetic_e7(*p, *origin)]
+    assert mismatches == []
+
+
+def test_the_float_copy_of_pymap3d_leaves_numpy_and_pymap3d_alone() -> None:
+    import numpy
+
+    pm = pymap3d_on_floats()
+    assert pm is not pymap3d and not hasattr(pm.ecef, "asarray")  # its math path
+    assert sys.modules["numpy"] is numpy and sys.modules["pymap3d"] is pymap3d
+    assert pymap3d.ecef.asarray is numpy.asarray  # the real one still runs on numpy
+    assert isinstance(pm.ned2geodetic(1.0, 2.0, 0.0, *ORIGIN, 0.0)[0], float)
+
+
 def reference_e7(srv: Server) -> tuple[int, int]:
     """pymap3d ned2geodetic of the tick's measured position, in degE7."""
-    m = srv.meas
-    lat, lon, _ = pymap3d.ned2geodetic(m.north, m.east, 0.0, *ORIGIN, 0.0)
-    return round(float(lat) * 1e7), round(float(lon) * 1e7)
+    return ned2geodetic_e7(srv.meas.north, srv.meas.east, *ORIGIN)
 
 
 @pytest.mark.parametrize(

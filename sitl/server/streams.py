@@ -22,10 +22,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl import autopilot as ap
+from sitl.geodesy import NedToLatLon
 
 if TYPE_CHECKING:
     from sitl.server.loop import Server
@@ -134,10 +134,7 @@ class Streams:
         self._pending_text: list[tuple[int, str]] = []
         self._text_id = 0
         self._geo_cache: tuple[tuple[float, float] | None, tuple[int, int]] = (None, (0, 0))
-        # pymap3d ned2geodetic's first step, geodetic2ecef of the origin, done once
-        self._wgs84 = pymap3d.Ellipsoid.from_name("wgs84")
-        lat0, lon0 = vehicle.config.origin
-        self._origin_ecef = pymap3d.geodetic2ecef(lat0, lon0, 0.0, self._wgs84)
+        self._to_latlon = NedToLatLon(*vehicle.config.origin)
 
     def handlers(self) -> dict[str, Callable[[Link, Any], None]]:
         return {"REQUEST_DATA_STREAM": self.on_request_data_stream}
@@ -250,21 +247,14 @@ class Streams:
         return round(self.vehicle.t * 1000.0) & 0xFFFFFFFF
 
     def _latlon_e7(self, north: float, east: float) -> tuple[int, int]:
-        """Local NED -> (lat, lon) in degE7 with pymap3d, once per distinct position.
+        """Local NED -> (lat, lon) in degE7 (pymap3d, :mod:`sitl.geodesy`), once per position.
 
-        pymap3d ``ned2geodetic(north, east, 0, lat0, lon0, 0)`` is ``enu2ecef`` (the origin's
-        ECEF point plus ``enu2uvw`` of the offset) then ``ecef2geodetic``; the origin's point
-        and the ellipsoid are made once (``__init__``), the rest is pymap3d's own calls with
-        the same arguments, so the result is the same to the bit. The position is the tick's
-        measurement: every message of a tick (GLOBAL_POSITION_INT, GPS_RAW_INT) shares it.
+        The position is the tick's measurement: the messages of a tick (GLOBAL_POSITION_INT,
+        GPS_RAW_INT) share one conversion.
         """
         key = (north, east)
         if self._geo_cache[0] != key:
-            lat0, lon0 = self.vehicle.config.origin
-            x0, y0, z0 = self._origin_ecef
-            u, v, w = pymap3d.enu2uvw(east, north, -0.0, lat0, lon0)
-            lat, lon, _ = pymap3d.ecef2geodetic(x0 + u, y0 + v, z0 + w, self._wgs84)
-            self._geo_cache = (key, (round(float(lat) * 1e7), round(float(lon) * 1e7)))
+            self._geo_cache = (key, self._to_latlon.e7(north, east))
         return self._geo_cache[1]
 
     def build(self, msgid: int) -> Any | None:
