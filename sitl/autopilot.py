@@ -398,7 +398,9 @@ class Autopilot:
     def _set_override(self, ch: int, value: int, now: float) -> None:
         if self.params["RC_OVERRIDE_TIME"] == 0:
             return  # overrides disabled (RC_Channels::gcs_overrides_enabled)
-        ov = self._overrides.setdefault(ch, _Override())
+        ov = self._overrides.get(ch)
+        if ov is None:  # (not setdefault: that would build an _Override every call)
+            ov = self._overrides[ch] = _Override()
         ov.value = int(value)
         ov.time = now
 
