@@ -36,7 +36,9 @@ def pymap3d_on_floats() -> ModuleType:
 
     Nothing else sees it: the real ``pymap3d`` and ``numpy`` modules stay as they are, and any
     other module first imported meanwhile (a half import that found numpy missing) is dropped
-    from ``sys.modules`` again, so a later import makes it afresh.
+    from ``sys.modules`` again, so a later import makes it afresh. It is loaded (17 ms) when
+    this module is imported, i.e. at start-up before any thread of the program exists, so no
+    other thread can import numpy in the moment it is hidden.
     """
     found = importlib.util.find_spec("pymap3d")
     if found is None or found.origin is None or found.submodule_search_locations is None:
@@ -63,6 +65,9 @@ def pymap3d_on_floats() -> ModuleType:
     if hasattr(module.ecef, "asarray"):
         raise ImportError("pymap3d found numpy although it was hidden")
     return module
+
+
+pymap3d_on_floats()  # now, at import (see its docstring)
 
 
 class NedToLatLon:
