@@ -22,10 +22,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl import autopilot as ap
+from sitl.geodesy import NedToLatLon
 
 if TYPE_CHECKING:
     from sitl.server.loop import Server
@@ -134,6 +134,7 @@ class Streams:
         self._pending_text: list[tuple[int, str]] = []
         self._text_id = 0
         self._geo_cache: tuple[tuple[float, float] | None, tuple[int, int]] = (None, (0, 0))
+        self._to_latlon = NedToLatLon(*vehicle.config.origin)
 
     def handlers(self) -> dict[str, Callable[[Link, Any], None]]:
         return {"REQUEST_DATA_STREAM": self.on_request_data_stream}
@@ -246,12 +247,14 @@ class Streams:
         return round(self.vehicle.t * 1000.0) & 0xFFFFFFFF
 
     def _latlon_e7(self, north: float, east: float) -> tuple[int, int]:
-        """Local NED -> (lat, lon) in degE7 with pymap3d, once per distinct position."""
+        """Local NED -> (lat, lon) in degE7 (pymap3d, :mod:`sitl.geodesy`), once per position.
+
+        The position is the tick's measurement: the messages of a tick (GLOBAL_POSITION_INT,
+        GPS_RAW_INT) share one conversion.
+        """
         key = (north, east)
         if self._geo_cache[0] != key:
-            lat0, lon0 = self.vehicle.config.origin
-            lat, lon, _ = pymap3d.ned2geodetic(north, east, 0.0, lat0, lon0, 0.0)
-            self._geo_cache = (key, (round(float(lat) * 1e7), round(float(lon) * 1e7)))
+            self._geo_cache = (key, self._to_latlon.e7(north, east))
         return self._geo_cache[1]
 
     def build(self, msgid: int) -> Any | None:
