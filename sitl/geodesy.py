@@ -67,7 +67,18 @@ def pymap3d_on_floats() -> ModuleType:
     return module
 
 
-pymap3d_on_floats()  # now, at import (see its docstring)
+def _float_path_or_pymap3d() -> ModuleType:
+    """The float copy, or the ordinary pymap3d (numpy path, same formulas) where a pymap3d
+    release cannot be loaded that way: slower, never a SITL that does not start."""
+    try:
+        return pymap3d_on_floats()
+    except ImportError:
+        import pymap3d
+
+        return pymap3d
+
+
+_PYMAP3D = _float_path_or_pymap3d()  # now, at import (see pymap3d_on_floats' docstring)
 
 
 class NedToLatLon:
@@ -78,7 +89,7 @@ class NedToLatLon:
     """
 
     def __init__(self, lat0_deg: float, lon0_deg: float) -> None:
-        self._pm = pymap3d_on_floats()
+        self._pm = _PYMAP3D
         self._lat0, self._lon0 = float(lat0_deg), float(lon0_deg)
         self._ell = self._pm.Ellipsoid.from_name("wgs84")
         self._origin = self._pm.geodetic2ecef(self._lat0, self._lon0, 0.0, self._ell)
@@ -87,4 +98,4 @@ class NedToLatLon:
         x0, y0, z0 = self._origin
         u, v, w = self._pm.enu2uvw(float(east), float(north), -0.0, self._lat0, self._lon0)
         lat, lon, _ = self._pm.ecef2geodetic(x0 + u, y0 + v, z0 + w, self._ell)
-        return round(lat * 1e7), round(lon * 1e7)
+        return round(float(lat) * 1e7), round(float(lon) * 1e7)

@@ -104,3 +104,20 @@ def test_the_position_is_converted_again_when_the_boat_comes_back_after_moving()
         srv.meas = srv.world.measure()
         back = srv.streams.build(mav.MAVLINK_MSG_ID_GPS_RAW_INT)
         assert (back.lat, back.lon) == reference_e7(srv) == (first.lat, first.lon)
+
+
+def test_a_pymap3d_that_cannot_be_loaded_on_floats_falls_back_to_its_numpy_path(
+    monkeypatch,
+) -> None:
+    import sitl.geodesy as geodesy
+
+    def refuse() -> None:
+        raise ImportError("pymap3d found numpy although it was hidden")
+
+    monkeypatch.setattr(geodesy, "pymap3d_on_floats", refuse)
+    assert geodesy._float_path_or_pymap3d() is pymap3d
+    monkeypatch.setattr(geodesy, "_PYMAP3D", pymap3d)
+    rng = random.Random(7)
+    points = [(rng.uniform(-5e3, 5e3), rng.uniform(-5e3, 5e3)) for _ in range(200)]
+    on_numpy = NedToLatLon(*ORIGIN)
+    assert [on_numpy.e7(*p) for p in points] == [ned2geodetic_e7(*p, *ORIGIN) for p in points]
