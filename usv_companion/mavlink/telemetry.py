@@ -247,10 +247,14 @@ class _TimeBase:
     def accept(self, mtype: str, boot_ms: int, t_rx: float, off: float) -> None:
         # the largest offset of the last CONFIRM_FRAMES: one fast (or future-stamped) sample
         # alone cannot lower the estimate, CONFIRM_FRAMES in a row can (a faster delivery)
-        self.recent.append(off)
-        self.clock.observe_offset(max(self.recent), t_rx)
-        self.last_ms[mtype] = max(boot_ms, self.last_ms.get(mtype, boot_ms))
-        self.last_rx = max(self.last_rx, t_rx)
+        recent = self.recent
+        recent.append(off)
+        self.clock.observe_offset(max(recent), t_rx)
+        last_ms = self.last_ms
+        last = last_ms.get(mtype, boot_ms)
+        last_ms[mtype] = last if last > boot_ms else boot_ms  # max(boot_ms, last)
+        if t_rx > self.last_rx:  # max(last_rx, t_rx)
+            self.last_rx = t_rx
         self.accepted += 1
 
     def place(self, boot_ms: int, t_rx: float) -> float:
@@ -347,6 +351,30 @@ class VehicleClock:
             base.accept(c.mtype, c.boot_ms, c.t_rx, c.off)
         return base
 
+    def accept_fast(self, mtype: str, boot_ms: int, t_rx: float) -> float | None:
+        """The common case of :meth:`place` alone: a sample on the current base, in order.
+
+        Returns its instant, having accepted it exactly as :meth:`place` would; None, with
+        nothing changed, for every other case (no base yet, off the base, out of order, a
+        late sample that may continue an earlier base), which :meth:`place` then judges. No
+        record is made on this path (it runs for every telemetry message).
+        """
+        base = self._base
+        if base is None:
+            return None
+        off = t_rx - boot_ms / 1000.0
+        d = off - base.clock._mins[0][1]  # off - base.offset
+        if not -FUTURE_STAMP_S <= d <= self.late_s or (d > REBASE_SPREAD_S and self._history):
+            return None
+        last = base.last_ms.get(mtype)
+        if last is not None and boot_ms < last:
+            return None  # out of order: place() counts it
+        if self._row:
+            self._row.clear()
+        base.accept(mtype, boot_ms, t_rx, off)
+        local = boot_ms / 1000.0 + base.clock._mins[0][1]  # base.place(boot_ms, t_rx)
+        return local if local < t_rx else t_rx  # min(t_rx, local), NaN as min gives it
+
     def place(self, mtype: str, boot_ms: int, t_rx: float) -> Placement:
         """Judge one sample of type ``mtype`` stamped ``boot_ms``, received at ``t_rx``."""
         off = t_rx - boot_ms / 1000.0
@@ -414,6 +442,16 @@ class VehicleClock:
 
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+# the per-message paths call these as module globals (one lookup, not two)
+_isfinite = math.isfinite
+_hypot = math.hypot
+_remainder = math.remainder
+_cos = math.cos
+_sin = math.sin
+_TWO_PI = 2 * math.pi
+_YAW_MAX = 2 * math.pi + 1e-3  # |yaw| beyond this is absurd (rad)
 
 
 class _Attitude(NamedTuple):
@@ -585,22 +623,21 @@ class Telemetry:
     def update(self, msg: MAVMessage, t_received: float) -> str | None:
         """Take one accepted message. Returns "status", "state", "home" or "reboot"."""
         mtype = msg.get_type()
-        if msg.get_srcComponent() != self.target_component and (
-            mtype in TELEMETRY_TYPES or mtype == "HEARTBEAT"
-        ):
-            if mtype != "HEARTBEAT":  # other components' heartbeats (a camera) are normal
+        if mtype in TELEMETRY_TYPES:  # the three streams first: they are nearly every message
+            if msg.get_srcComponent() != self.target_component:
                 self.reject("foreign component")
-            return None
+                return None
+            if mtype == "ATTITUDE":
+                return self._attitude(msg, int(msg.time_boot_ms), t_received)
+            if mtype == "GLOBAL_POSITION_INT":
+                return self._global_position(msg, int(msg.time_boot_ms), t_received)
+            return self._local_velocity(msg, int(msg.time_boot_ms), t_received)
         if mtype == "HEARTBEAT":
+            if msg.get_srcComponent() != self.target_component:
+                return None  # other components' heartbeats (a camera) are normal
             return self._heartbeat(msg, t_received)
         if mtype == "HOME_POSITION":
             return self._home(msg)
-        if mtype == "ATTITUDE":
-            return self._attitude(msg, int(msg.time_boot_ms), t_received)
-        if mtype == "GLOBAL_POSITION_INT":
-            return self._global_position(msg, int(msg.time_boot_ms), t_received)
-        if mtype == "LOCAL_POSITION_NED":
-            return self._local_velocity(msg, int(msg.time_boot_ms), t_received)
         return None
 
     def _place(self, mtype: str, boot_ms: int, t_received: float) -> tuple[float | None, bool]:
@@ -663,16 +700,21 @@ class Telemetry:
 
     def _attitude(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
         yaw, r = float(msg.yaw), float(msg.yawspeed)
-        if not _finite(yaw, r, float(msg.roll), float(msg.pitch)):
+        if not (
+            _isfinite(yaw) and _isfinite(r) and _isfinite(msg.roll) and _isfinite(msg.pitch)
+        ):
             self.reject("non-finite ATTITUDE")
             return None
-        if abs(yaw) > 2 * math.pi + 1e-3 or abs(r) > self.limits.max_yaw_rate_rad_s:
+        if abs(yaw) > _YAW_MAX or abs(r) > self.limits.max_yaw_rate_rad_s:
             self.reject("absurd ATTITUDE")
             return None
-        t, rebooted = self._place("ATTITUDE", boot_ms, t_received)
+        rebooted = False
+        t = self.clock.accept_fast("ATTITUDE", boot_ms, t_received)
         if t is None:
-            return "reboot" if rebooted else None
-        self._att = _Attitude(t, boot_ms, math.remainder(yaw, 2 * math.pi), r)
+            t, rebooted = self._place("ATTITUDE", boot_ms, t_received)
+            if t is None:
+                return "reboot" if rebooted else None
+        self._att = _Attitude(t, boot_ms, _remainder(yaw, _TWO_PI), r)
         return self._stored("ATTITUDE", t_received, rebooted)
 
     def _global_position(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
@@ -691,7 +733,7 @@ class Telemetry:
             self.reject("no origin yet")
             return None
         x, y = self.frame.to_local(lat, lon)
-        if not _finite(x, y) or math.hypot(x, y) > self.limits.max_range_m:
+        if not (_isfinite(x) and _isfinite(y)) or _hypot(x, y) > self.limits.max_range_m:
             # a real fix, only far from the origin (a vehicle elsewhere than the mission):
             # kept, with its great-circle distance, so the daemon can say so (issue 14, item 2)
             self.far_fix = FarFix(
@@ -700,9 +742,12 @@ class Telemetry:
             self.reject("absurd GLOBAL_POSITION_INT")
             return None
         self.far_fix = None
-        t, rebooted = self._place("GLOBAL_POSITION_INT", boot_ms, t_received)
+        rebooted = False
+        t = self.clock.accept_fast("GLOBAL_POSITION_INT", boot_ms, t_received)
         if t is None:
-            return "reboot" if rebooted else None
+            t, rebooted = self._place("GLOBAL_POSITION_INT", boot_ms, t_received)
+            if t is None:
+                return "reboot" if rebooted else None
         fix = _Position(t, boot_ms, float(x), float(y), vn, ve)
         if not self._in_gate(fix):
             self.reject("position jump GLOBAL_POSITION_INT")
@@ -720,25 +765,39 @@ class Telemetry:
         """
         if not self._gate:
             return True
+        limits = self.limits
+        gate0, max_speed = limits.position_gate_m, limits.max_speed_m_s
+        t, x, y = fix.t, fix.x, fix.y
         for ref in self._gate:
-            dt = fix.t - ref.t
-            px, py = ref.x + ref.vn * max(dt, 0.0), ref.y + ref.ve * max(dt, 0.0)
-            gate = position_gate_m(self.limits, math.hypot(ref.vn, ref.ve), abs(dt))
-            if math.hypot(fix.x - px, fix.y - py) <= gate:
+            dt = t - ref.t
+            ahead = max(dt, 0.0)
+            px, py = ref.x + ref.vn * ahead, ref.y + ref.ve * ahead
+            # position_gate_m(limits, |v_0|, |dt|), written out (the same operations)
+            gate = gate0 + (max_speed + _hypot(ref.vn, ref.ve)) * max(abs(dt), 0.0)
+            if _hypot(x - px, y - py) <= gate:
                 return True
         return False
 
     def _local_velocity(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
         vn, ve = float(msg.vx), float(msg.vy)
-        if not _finite(vn, ve, float(msg.x), float(msg.y), float(msg.vz)):
+        if not (
+            _isfinite(vn)
+            and _isfinite(ve)
+            and _isfinite(msg.x)
+            and _isfinite(msg.y)
+            and _isfinite(msg.vz)
+        ):
             self.reject("non-finite LOCAL_POSITION_NED")
             return None
-        if math.hypot(vn, ve) > self.limits.max_speed_m_s:
+        if _hypot(vn, ve) > self.limits.max_speed_m_s:
             self.reject("absurd LOCAL_POSITION_NED")
             return None
-        t, rebooted = self._place("LOCAL_POSITION_NED", boot_ms, t_received)
+        rebooted = False
+        t = self.clock.accept_fast("LOCAL_POSITION_NED", boot_ms, t_received)
         if t is None:
-            return "reboot" if rebooted else None
+            t, rebooted = self._place("LOCAL_POSITION_NED", boot_ms, t_received)
+            if t is None:
+                return "reboot" if rebooted else None
         self._vel = _Velocity(t, boot_ms, vn, ve)
         return self._stored("LOCAL_POSITION_NED", t_received, rebooted)
 
@@ -750,18 +809,22 @@ class Telemetry:
         vn, ve = pos.vn, pos.ve
         if vel is not None and abs(vel.t - pos.t) <= VELOCITY_MATCH_S:
             vn, ve = vel.vn, vel.ve
-        t_ref = max(att.t, pos.t)
-        if t_ref - att.t > self.timeout or t_ref - pos.t > self.timeout:
+        t_att, t_pos = att.t, pos.t
+        t_ref = max(t_att, t_pos)
+        if t_ref - t_att > self.timeout or t_ref - t_pos > self.timeout:
             return False  # one stream is lost: never dead-reckon it (issue 11, item 1)
-        psi = math.remainder(att.psi + att.r * (t_ref - att.t), 2 * math.pi)
-        x = pos.x + vn * (t_ref - pos.t)
-        y = pos.y + ve * (t_ref - pos.t)
-        c, s = math.cos(psi), math.sin(psi)
+        r = att.r
+        psi = _remainder(att.psi + r * (t_ref - t_att), _TWO_PI)
+        x = pos.x + vn * (t_ref - t_pos)
+        y = pos.y + ve * (t_ref - t_pos)
+        c, s = _cos(psi), _sin(psi)
+        # positional, in the records' field order (state, t, time_boot_ms, t_received): a
+        # keyword call costs about twice as much, and this runs for every telemetry message
         self.state = VehicleState(
-            state=VesselState(x, y, psi, c * vn + s * ve, -s * vn + c * ve, att.r),
-            t=t_ref,
-            time_boot_ms=max(att.boot_ms, pos.boot_ms),
-            t_received=t_received,
+            VesselState(x, y, psi, c * vn + s * ve, -s * vn + c * ve, r),
+            t_ref,
+            max(att.boot_ms, pos.boot_ms),
+            t_received,
         )
         return True
 
