@@ -700,9 +700,7 @@ class Telemetry:
 
     def _attitude(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
         yaw, r = float(msg.yaw), float(msg.yawspeed)
-        if not (
-            _isfinite(yaw) and _isfinite(r) and _isfinite(msg.roll) and _isfinite(msg.pitch)
-        ):
+        if not (_isfinite(yaw) and _isfinite(r) and _isfinite(msg.roll) and _isfinite(msg.pitch)):
             self.reject("non-finite ATTITUDE")
             return None
         if abs(yaw) > _YAW_MAX or abs(r) > self.limits.max_yaw_rate_rad_s:
