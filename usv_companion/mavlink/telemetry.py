@@ -440,6 +440,30 @@ class VehicleClock:
 # --------------------------------------------------------------------------- messages
 
 
+def _fused(
+    att: _Attitude, pos: _Position, vel: _Velocity | None, t_received: float
+) -> VehicleState:
+    """The fused state of :meth:`Telemetry._fuse`'s inputs (which checked their ages)."""
+    vn, ve = pos.vn, pos.ve
+    if vel is not None and abs(vel.t - pos.t) <= VELOCITY_MATCH_S:
+        vn, ve = vel.vn, vel.ve
+    t_att, t_pos = att.t, pos.t
+    t_ref = max(t_att, t_pos)
+    r = att.r
+    psi = _remainder(att.psi + r * (t_ref - t_att), _TWO_PI)
+    x = pos.x + vn * (t_ref - t_pos)
+    y = pos.y + ve * (t_ref - t_pos)
+    c, s = _cos(psi), _sin(psi)
+    # positional, in the records' field order (state, t, time_boot_ms, t_received): a keyword
+    # call costs about twice as much
+    return VehicleState(
+        VesselState(x, y, psi, c * vn + s * ve, -s * vn + c * ve, r),
+        t_ref,
+        max(att.boot_ms, pos.boot_ms),
+        t_received,
+    )
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -534,11 +558,32 @@ class Telemetry:
         self.reboots = 0
         self.clock_events: Counter[str] = Counter()
         self.status: VehicleStatus | None = None
-        self.state: VehicleState | None = None
+        self._state: VehicleState | None = None
+        # the inputs of the last fusion not made into a VehicleState yet (see ``state``)
+        self._fusion: tuple[_Attitude, _Position, _Velocity | None, float] | None = None
         self.clock = VehicleClock(late_s=max(LATE_STAMP_S, timeout))
         self._att: _Attitude | None = None
         self._pos: _Position | None = None
         self._vel: _Velocity | None = None
+
+    @property
+    def state(self) -> VehicleState | None:
+        """The last fused state (None: none yet, or forgotten).
+
+        Made when it is read, from the inputs of the last message that fused (a burst of
+        three messages fuses three times, the tick reads once); the inputs are immutable
+        records taken at that message, so the state is the one an eager fusion would have made.
+        """
+        fusion = self._fusion
+        if fusion is not None:
+            self._fusion = None
+            self._state = _fused(*fusion)
+        return self._state
+
+    @state.setter
+    def state(self, value: VehicleState | None) -> None:
+        self._fusion = None
+        self._state = value
 
     # ------------------------------------------------------------------ identity
 
@@ -804,26 +849,11 @@ class Telemetry:
         att, pos, vel = self._att, self._pos, self._vel
         if att is None or pos is None:
             return False
-        vn, ve = pos.vn, pos.ve
-        if vel is not None and abs(vel.t - pos.t) <= VELOCITY_MATCH_S:
-            vn, ve = vel.vn, vel.ve
         t_att, t_pos = att.t, pos.t
         t_ref = max(t_att, t_pos)
         if t_ref - t_att > self.timeout or t_ref - t_pos > self.timeout:
             return False  # one stream is lost: never dead-reckon it (issue 11, item 1)
-        r = att.r
-        psi = _remainder(att.psi + r * (t_ref - t_att), _TWO_PI)
-        x = pos.x + vn * (t_ref - t_pos)
-        y = pos.y + ve * (t_ref - t_pos)
-        c, s = _cos(psi), _sin(psi)
-        # positional, in the records' field order (state, t, time_boot_ms, t_received): a
-        # keyword call costs about twice as much, and this runs for every telemetry message
-        self.state = VehicleState(
-            VesselState(x, y, psi, c * vn + s * ve, -s * vn + c * ve, r),
-            t_ref,
-            max(att.boot_ms, pos.boot_ms),
-            t_received,
-        )
+        self._fusion = (att, pos, vel, t_received)  # made into the state when read
         return True
 
     def summary(self) -> dict[str, Any]:
