@@ -705,9 +705,16 @@ class Telemetry:
         self.status = None  # mode and armed state unknown until the next HEARTBEAT
 
     def _stored(self, mtype: str, t_received: float, rebooted: bool) -> str | None:
+        """Count an input just stored, and fuse (:meth:`_fuse`): "state" when it fused."""
         self.received[mtype] += 1
-        if self._fuse(t_received):
-            return "state"
+        # _fuse, written out here (it runs for every telemetry message)
+        att, pos = self._att, self._pos
+        if att is not None and pos is not None:
+            t_att, t_pos = att.t, pos.t
+            t_ref = max(t_att, t_pos)
+            if not (t_ref - t_att > self.timeout or t_ref - t_pos > self.timeout):
+                self._fusion = (att, pos, self._vel, t_received)  # made into the state when read
+                return "state"
         return "reboot" if rebooted else None
 
     def _heartbeat(self, msg: MAVMessage, t: float) -> str:
