@@ -22,9 +22,11 @@ import selectors
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Protocol, TypeVar
+from typing import NamedTuple, Protocol, TypeVar
 
 T = TypeVar("T")
+_isfinite = math.isfinite
+_log = math.log
 
 
 class Clock(Protocol):
@@ -222,18 +224,21 @@ class Histogram:
         self.max = -math.inf
 
     def add(self, value: float) -> None:
-        if not math.isfinite(value):
+        if not _isfinite(value):
             return
         self.count += 1
         self.total += value
-        self.min = min(self.min, value)
-        self.max = max(self.max, value)
-        if value < self.lo:
+        if value < self.min:  # min(self.min, value), value finite
+            self.min = value
+        if value > self.max:  # max(self.max, value)
+            self.max = value
+        lo = self.lo
+        if value < lo:
             self._counts[0] += 1
         elif value >= self.hi:
             self._counts[-1] += 1
         else:
-            self._counts[1 + int(math.log(value / self.lo) * self._scale)] += 1
+            self._counts[1 + int(_log(value / lo) * self._scale)] += 1
 
     @property
     def mean(self) -> float | None:
@@ -268,9 +273,9 @@ class Histogram:
 # --------------------------------------------------------------------------- the tick loop
 
 
-@dataclass(frozen=True)
-class Tick:
-    """One tick of :class:`Ticker` as its body sees it."""
+class Tick(NamedTuple):
+    """One tick of :class:`Ticker` as its body sees it (a NamedTuple: one is made per tick,
+    and it is the cheapest immutable record)."""
 
     index: int  # schedule index k of this tick
     deadline: float  # when it was due (s, clock time)

@@ -647,6 +647,15 @@ class Telemetry:
         item 9). Returns e.g. "ATTITUDE 0.62 s old", or "no GLOBAL_POSITION_INT" for an input
         never received (or forgotten at a reboot).
         """
+        att, pos, vel = self._att, self._pos, self._vel
+        if att is not None and pos is not None:  # every input known: the ages, written out
+            t_vel = pos.t if vel is None or not vel.t > pos.t else vel.t  # max(pos.t, vel.t)
+            if (
+                now - att.t + lead <= timeout
+                and now - pos.t + lead <= timeout
+                and now - t_vel + lead <= timeout
+            ):
+                return None
         for name, age in self.input_ages(now).items():
             if age is None:
                 return f"no {name}"
