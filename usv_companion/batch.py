@@ -225,6 +225,9 @@ def _speed_lookup(speeds: SpeedProfile | float, scalar: bool) -> Callable[[Any],
         value = float(speeds)
         return (lambda s: value) if scalar else (lambda s: np.full_like(s, value))
     if scalar:
+        if len(speeds.speeds) == 1:  # one leg: .at always gives its speed
+            only = speeds.speeds[0]
+            return lambda s: only
         return speeds.at
     starts = np.asarray(speeds.starts, dtype=float)
     values = np.asarray(speeds.speeds, dtype=float)
@@ -301,10 +304,11 @@ def simulate_batch(
         s_now: Any,
         z_now: tuple[Any, ...],
         o_now: tuple[Any, ...],
-    ) -> tuple[LawOutput, tuple[Any, ...]]:
-        """The law's output, and the rates of the observer's state (() without one)."""
+    ) -> tuple[LawOutput, tuple[Any, ...], Any, Any, Any]:
+        """The law's output, the rates of the observer's state (() without one), and the true
+        ground velocity (u, v) and u_d before the governor it used (for the log)."""
         u_g, v_g = plant.ground_velocity_body(st)  # what GPS sees
-        meas = (st[0], st[1], st[2], u_g, v_g, st[5])
+        meas: tuple[Any, ...] = (st[0], st[1], st[2], u_g, v_g, st[5])
         if sensor is not None:
             meas = sensor(t_now, meas)
         speed = speed_at(s_now)
@@ -315,9 +319,9 @@ def simulate_batch(
         ref = Reference(u_d, u_d_dot, u_d_ddot, current, z_now)
         out = control_law(setup, VesselState(*meas), path.eval(s_now), ref, ops)
         if observer is None:
-            return out, ()
+            return out, (), u_g, v_g, speed
         o_dot = observer.rates(vessel, meas[2], meas[3], meas[4], meas[5], out.tau_u, o_now, ops)
-        return out, o_dot
+        return out, o_dot, u_g, v_g, speed
 
     n_steps = max(1, round(cfg.duration / cfg.control_dt))
     every = cfg.log_every
@@ -327,24 +331,42 @@ def simulate_batch(
     if unknown:
         raise ValueError(f"unknown log columns {sorted(unknown)}; known: {', '.join(LOGGED)}")
     log = {name: np.empty(shape) for name in cfg.log_columns}
+    # (index in LOGGED, column) of the kept columns, found once instead of at every logged row
+    kept = [(k, log[name]) for k, name in enumerate(LOGGED) if name in log]
     z_log = np.empty((*shape, n_z))
     o_log = np.empty((*shape, n_o))
     t_log = np.empty(n_log)
+    # one boat: the logged rows are gathered as tuples of floats and made arrays at the end
+    # (np.array of the floats: the same float64 values as storing them one at a time)
+    rows_log: list[tuple[Any, ...]] = []
+    rows_z: list[tuple[Any, ...]] = []
+    rows_o: list[tuple[Any, ...]] = []
     saturated = 0.0 if scalar else np.zeros(n)
     done_t = math.inf if scalar else np.full(n, math.inf)
     open_path = (not path.closed) and cfg.end != "loop"
     stop = scalar and cfg.stop_when_done
     report_every = max(1, n_steps // 50)
     dt = cfg.control_dt
+
+    def f(tt: float, aug: tuple[Any, ...]) -> tuple[Any, ...]:
+        """The augmented rates (plant, s, z, observer) of the continuous mode."""
+        o, o_dot, _, _, _ = law_at(tt, aug[:6], aug[6], aug[7 : 7 + n_z], aug[7 + n_z :])
+        return (
+            *plant.derivatives(tt, aug[:6], o.tau_u, o.tau_r),  # type: ignore[arg-type]
+            o.s_dot,
+            *o.z_dot,
+            *o_dot,
+        )
+
     wall0 = time.perf_counter()
     t = 0.0
     row = 0
     for i in range(n_steps + 1):
         if governor is not None:
             gov_rates = governor.rates(gov_g, gov_target, ops)
-        out, obs_dot = law_at(t, state, s, z, obs)
+        # u_g, v_g: plant.ground_velocity_body(state), u_d: speed_at(s), as the log needs them
+        out, obs_dot, u_g, v_g, speed = law_at(t, state, s, z, obs)
         if every > 0 and i % every == 0:
-            u_g, v_g = plant.ground_velocity_body(state)
             if sensor is None:
                 x_e, y_e, phi_e = out.x_e, out.y_e, out.phi_e
             else:  # the law saw noisy data: the true errors from the true state
@@ -368,19 +390,23 @@ def simulate_batch(
                 out.tau_u_cmd,
                 out.tau_r_cmd,
                 out.s_dot,
-                gov_g * speed_at(s),
+                gov_g * speed,
                 out.phi_los,
                 out.theta1,
                 out.theta3,
                 out.beta,
             )
-            for name, value in zip(LOGGED, values, strict=True):
-                if name in log:
-                    log[name][row] = value
-            for j in range(n_z):
-                z_log[row, ..., j] = z[j]
-            for j in range(n_o):
-                o_log[row, ..., j] = obs[j]
+            if scalar:
+                rows_log.append(values)
+                rows_z.append(z)
+                rows_o.append(obs)
+            else:
+                for k, column in kept:
+                    column[row] = values[k]
+                for j in range(n_z):
+                    z_log[row, ..., j] = z[j]
+                for j in range(n_o):
+                    o_log[row, ..., j] = obs[j]
             t_log[row] = t
             row += 1
         if open_path:
@@ -398,30 +424,30 @@ def simulate_batch(
         if cfg.mode == "zoh":
             state = plant.step(state, out.tau_u, out.tau_r, dt)
             s = s + out.s_dot * dt
-            z = tuple(zi + dzi * dt for zi, dzi in zip(z, out.z_dot, strict=True))
-            obs = tuple(oi + doi * dt for oi, doi in zip(obs, obs_dot, strict=True))
+            if n_z:
+                z = tuple([zi + dzi * dt for zi, dzi in zip(z, out.z_dot, strict=True)])
+            if n_o:
+                obs = tuple([oi + doi * dt for oi, doi in zip(obs, obs_dot, strict=True)])
             if governor is not None:
                 gov_target = governor.target(vessel, out.tau_r_cmd, ops)
                 gov_g = gov_g + gov_rates[0] * dt
         else:
-
-            def f(tt: float, aug: tuple[Any, ...]) -> tuple[Any, ...]:
-                o, o_dot = law_at(tt, aug[:6], aug[6], aug[7 : 7 + n_z], aug[7 + n_z :])
-                return (
-                    *plant.derivatives(tt, aug[:6], o.tau_u, o.tau_r),  # type: ignore[arg-type]
-                    o.s_dot,
-                    *o.z_dot,
-                    *o_dot,
-                )
-
             aug = rk4_step(f, t, (*state, s, *z, *obs), dt)
             state, s = aug[:6], aug[6]
             z, obs = aug[7 : 7 + n_z], aug[7 + n_z :]
             plant.t += dt
         t = (i + 1) * dt
-        if stop and not all(math.isfinite(v) for v in state):
+        if stop and not all(map(math.isfinite, state)):
             break
     wall = time.perf_counter() - wall0
+    if scalar and row:
+        table = np.array(rows_log, dtype=float)  # (row, len(LOGGED))
+        for k, column in kept:
+            column[:row] = table[:, k]
+        if n_z:
+            z_log[:row] = np.array(rows_z, dtype=float)
+        if n_o:
+            o_log[:row] = np.array(rows_o, dtype=float)
     columns = {k: v[:row] for k, v in log.items()}
     z_arr = z_log[:row]
     o_arr = o_log[:row]

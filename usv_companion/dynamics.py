@@ -62,7 +62,7 @@ MAX_SUBSTEPS = 1000  # most RK4 sub-steps one internal step is split into (-)
 
 def axpy(a: float, x: Sequence[Any], y: Sequence[Any]) -> tuple[Any, ...]:
     """x + a y, component-wise over state tuples."""
-    return tuple(xi + a * yi for xi, yi in zip(x, y, strict=True))
+    return tuple([xi + a * yi for xi, yi in zip(x, y, strict=True)])  # a list: no generator
 
 
 def rk4_step(
@@ -71,14 +71,24 @@ def rk4_step(
     state: tuple[Any, ...],
     dt: float,
 ) -> tuple[Any, ...]:
-    """One classic fourth-order Runge-Kutta step of state_dot = f(t, state)."""
+    """One classic fourth-order Runge-Kutta step of state_dot = f(t, state).
+
+    The stages x + (dt/2) k written out as list comprehensions (:func:`axpy`'s arithmetic, in
+    the same order, so the same bits) and dt/6 taken once: this runs at every step of the
+    continuous mode and of the batch's plant.
+    """
+    hh = 0.5 * dt
+    th = t + hh
     k1 = f(t, state)
-    k2 = f(t + 0.5 * dt, axpy(0.5 * dt, state, k1))
-    k3 = f(t + 0.5 * dt, axpy(0.5 * dt, state, k2))
-    k4 = f(t + dt, axpy(dt, state, k3))
+    k2 = f(th, tuple([xi + hh * yi for xi, yi in zip(state, k1, strict=True)]))
+    k3 = f(th, tuple([xi + hh * yi for xi, yi in zip(state, k2, strict=True)]))
+    k4 = f(t + dt, tuple([xi + dt * yi for xi, yi in zip(state, k3, strict=True)]))
+    w = dt / 6.0
     return tuple(
-        s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-        for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
+        [
+            s + w * (a + 2.0 * b + 2.0 * c + d)
+            for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
+        ]
     )
 
 
@@ -111,7 +121,10 @@ class Plant:
         """(x_dot, y_dot, psi_dot, u_r_dot, v_r_dot, r_dot) of eq. (1)-(2)."""
         _x, _y, psi, u, v, r = state
         m11, m22, m33, d11, d22, d33 = self._hull
-        c, s = _cos(psi), _sin(psi)
+        if isinstance(psi, np.ndarray):  # _cos, _sin inlined: a call less on every RK4 stage
+            c, s = np.cos(psi), np.sin(psi)
+        else:
+            c, s = math.cos(psi), math.sin(psi)
         vn, ve = self.current_ned
         X = Y = N = 0.0
         if self.disturbance is not None:
@@ -277,7 +290,10 @@ class Plant:
         """Body-frame velocity over ground (u, v) = nu_r + R(psi)^T V_c, as GPS sees it."""
         _, _, psi, u_r, v_r, _ = state
         vn, ve = self.current_ned
-        c, s = _cos(psi), _sin(psi)
+        if isinstance(psi, np.ndarray):  # _cos, _sin inlined (twice per control step)
+            c, s = np.cos(psi), np.sin(psi)
+        else:
+            c, s = math.cos(psi), math.sin(psi)
         return u_r + c * vn + s * ve, v_r - s * vn + c * ve
 
     def ground_velocity_ned(self, state: State) -> tuple[Any, Any]:
