@@ -35,12 +35,11 @@ import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-from .backstepping import U_MIN, BacksteppingGains, drift_angle, surge_law, yaw_law
+from .backstepping import U_MIN, BacksteppingGains, DriftAngle, drift_angle, surge_law, yaw_law
 from .current_observer import current_body
 from .frenet import BodyMotion, error_accelerations, error_rates, serret_frenet_errors
 from .guidance import (
     LookAhead,
-    guidance_states,
     initial_guidance_state,
     los_acceleration,
     los_rates,
@@ -193,7 +192,7 @@ def control_law(
     phi_sf_ddot = geo.dK * s_dot * s_dot + geo.K * s_ddot
     phi_los = los.phi_los
     z_dot: tuple[Any, ...] = ()
-    if guidance_states(guidance):
+    if getattr(guidance, "n_states", 0):  # guidance_states(guidance), without the call
         g = guidance.guide(  # type: ignore[attr-defined]
             los,
             x_e_dot,
@@ -213,7 +212,9 @@ def control_law(
     if getattr(guidance, "reference", "course") == "heading":
         theta2 = ops.wrap(chi - phi_los)
         theta3 = chi_dot - phi_los_dot
-        drift = drift._replace(A=zero, B=zero)
+        # drift._replace(A=zero, B=zero), positional: _replace costs as much as the yaw law
+        b = drift
+        drift = DriftAngle(b.beta, b.v_dot, b.U, b.U_dot, b.beta_s, b.beta_s_dot, zero, zero)
     else:
         theta2 = ops.wrap(chi + drift.beta_s - phi_los)
         theta3 = chi_dot + drift.beta_s_dot - phi_los_dot

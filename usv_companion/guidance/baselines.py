@@ -81,6 +81,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, ClassVar, Literal
 
 from ..errors import UsvError
@@ -136,8 +137,8 @@ class _OneStateOnBase:
 
     base: LookAhead
 
-    @property
-    def k_x(self) -> float:
+    @cached_property
+    def k_x(self) -> float:  # cached: read three times per control step
         return self.base.k_x
 
     def lookahead(self, x_e: Any, ops: Ops = ScalarOps) -> tuple[Any, Any, Any]:

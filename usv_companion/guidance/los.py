@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, NamedTuple, Protocol
 
 from ..errors import UsvError
@@ -105,8 +106,8 @@ class ImprovedLOS:
             if not (math.isfinite(value) and value > 0):
                 raise UsvError(f"improved LOS gain {key} must be positive, got {value!r}")
 
-    @property
-    def k_x(self) -> float:
+    @cached_property
+    def k_x(self) -> float:  # cached: read three times per control step
         return self.l4 / self.l3
 
     def lookahead(self, x_e: Any, ops: Ops = ScalarOps) -> tuple[Any, Any, Any]:
@@ -176,7 +177,8 @@ def los_rates(
     phi_los_dot = -num1 / t.w2
     w = ops.sqrt(t.w2)
     w_dot = (t.delta * delta_dot + y_e * y_e_dot) / w
-    h_dot = ((delta_dot + law.k_x * x_e_dot) * w - (t.delta + law.k_x * x_e) * w_dot) / t.w2
+    k_x = law.k_x
+    h_dot = ((delta_dot + k_x * x_e_dot) * w - (t.delta + k_x * x_e) * w_dot) / t.w2
     return phi_los_dot, h_dot, num1
 
 
