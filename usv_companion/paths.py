@@ -325,6 +325,10 @@ class Parametric(Path):
         if np.min(speed) < 1e-9 * max(1.0, float(np.max(speed))):
             raise PathError("curve has a cusp or stops (|r'(t)| = 0): its tangent is undefined")
         self._dt_ds = 1.0 / speed  # slopes of t(s) at the table's nodes
+        # the table as Python floats, for one s at a time (:meth:`_t_of_s_float`)
+        self._s_list: list[float] = self._s.tolist()
+        self._t_list: list[float] = self._t.tolist()
+        self._dt_ds_list: list[float] = self._dt_ds.tolist()
         x0, y0 = fx(np.asarray([self.t0]))[0][0], fy(np.asarray([self.t0]))[0][0]
         x1, y1 = fx(np.asarray([self.t1]))[0][0], fy(np.asarray([self.t1]))[0][0]
         self.closed = bool(math.hypot(x1 - x0, y1 - y0) < 1e-9 * max(1.0, self.length))
@@ -356,6 +360,25 @@ class Parametric(Path):
         )
         return np.clip(t, self.t0, self.t1)
 
+    def _t_of_s_float(self, s: float) -> float:
+        """:meth:`t_of_s` of one float: the same operations in the same order on Python floats
+        (bisect for searchsorted, min/max for clip), so the same bits, at a tenth of the cost of
+        numpy on a 0-d array (a simulation evaluates the path several times a step)."""
+        s = min(max(s, 0.0), self.length)
+        s_tab, t_tab, slope = self._s_list, self._t_list, self._dt_ds_list
+        k = min(max(bisect.bisect_right(s_tab, s) - 1, 0), len(s_tab) - 2)
+        h = s_tab[k + 1] - s_tab[k]
+        x = (s - s_tab[k]) / h
+        x2 = x * x
+        x3 = x2 * x
+        t = (
+            (2 * x3 - 3 * x2 + 1) * t_tab[k]
+            + (x3 - 2 * x2 + x) * h * slope[k]
+            + (-2 * x3 + 3 * x2) * t_tab[k + 1]
+            + (x3 - x2) * h * slope[k + 1]
+        )
+        return min(max(t, self.t0), self.t1)
+
     def arc_length_to(self, t: ArrayLike) -> np.ndarray:
         """s(t) by quadrature from the nearest table node below t (for checks)."""
         t = np.asarray(t, dtype=float)
@@ -363,6 +386,8 @@ class Parametric(Path):
         return self._s[k] + self._segment_lengths(self._t[k], t)
 
     def _eval(self, s: ArrayLike) -> PathSample:
+        if isinstance(s, float | int):  # one s (a simulation step): floats but for fx, fy
+            return self._eval_float(float(s))
         scalar = np.ndim(s) == 0
         t = np.atleast_1d(self.t_of_s(s))
         x, dx, ddx, dddx = self.fx(t)
@@ -377,6 +402,29 @@ class Parametric(Path):
         phi = np.arctan2(dy, dx)
         if scalar:
             return PathSample(float(x[0]), float(y[0]), float(phi[0]), float(K[0]), float(dK[0]))
+        return PathSample(x, y, phi, K, dK)
+
+    def _eval_float(self, s: float) -> PathSample:
+        """:meth:`_eval` of one float: fx, fy on a one-element array as there, the arithmetic
+        after them on floats (the same operations in the same order; sqrt is correctly rounded
+        either way) but for arctan2, left to numpy so that its bits are numpy's."""
+        t = np.array([self._t_of_s_float(s)])
+        xa, dxa, ddxa, dddxa = self.fx(t)
+        ya, dya, ddya, dddya = self.fy(t)
+        try:
+            dx, ddx, dddx = float(dxa[0]), float(ddxa[0]), float(dddxa[0])
+            dy, ddy, dddy = float(dya[0]), float(ddya[0]), float(dddya[0])
+            x, y = float(xa[0]), float(ya[0])
+        except (TypeError, IndexError):  # an fx or fy that gives a float for a constant
+            return self._eval(np.asarray(s))
+        sp2 = dx * dx + dy * dy
+        sp = math.sqrt(sp2)
+        cross = dx * ddy - dy * ddx
+        K = cross / (sp2 * sp)
+        dK = ((dx * dddy - dy * dddx) * sp2 - 3.0 * cross * (dx * ddx + dy * ddy)) / (
+            sp2 * sp2 * sp2
+        )
+        phi = float(np.arctan2(dya, dxa)[0])
         return PathSample(x, y, phi, K, dK)
 
 
