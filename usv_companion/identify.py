@@ -189,14 +189,15 @@ def model_names(kind: str, damping: str) -> tuple[str, ...]:
 def lag_filter(command: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
     """(I2) on a sampled command: a_k = a_{k-1} + (1 - exp(-dt/T)) (c_k - a_{k-1}), a_-1 = 0."""
     alpha = 1.0 - math.exp(-dt / lag_s) if lag_s > 0 else 1.0
-    out = np.empty_like(command, dtype=float)
     acc = 0.0
     beta = 1.0 - alpha
-    # a plain loop: a first-order recursion has no vectorised numpy form without scipy.signal
-    for k, c in enumerate(command.tolist()):
+    # a plain loop: a first-order recursion has no vectorised numpy form without scipy.signal;
+    # on Python floats into a list, made an array once (the same float64 values)
+    vals = []
+    for c in command.tolist():
         acc = beta * acc + alpha * c
-        out[k] = acc
-    return out
+        vals.append(acc)
+    return np.array(vals, dtype=float)
 
 
 def _thrust(a: np.ndarray, f_fwd: float, f_rev: float) -> np.ndarray:
@@ -246,6 +247,44 @@ def actuator_forces(
     if model.kind == "steer-throttle":
         return tau_u, p["K_r"] * a_steer, np.zeros_like(thr)
     return tau_u, np.zeros_like(thr), p["c_r"] * a_steer
+
+
+def _accel_stacked(
+    rows: tuple[np.ndarray, ...],
+    x: np.ndarray,
+    tau_u: np.ndarray,
+    tau_r0: np.ndarray,
+    k_rud: np.ndarray,
+    n_r: float,
+) -> np.ndarray:
+    """:func:`_accel` on the stacked state x = [u; v; r] (3, n_seg): the same operations on
+    each element in the same order (so the same bits), in half as many numpy calls.
+
+    ``rows`` = (coef, damp, quad, mass), columns (3, 1) of (m22, -m11, m11 - m22),
+    (d11, d22, d33), (q11, q22, q33), (m11, m22, m33) from :func:`_stacked_hull`.
+    """
+    coef, damp, quad, mass = rows
+    tau_r = tau_r0 + k_rud * rudder_speed_term(x[0], n_r)
+    # m22 v r, -m11 u r, (m11 - m22) u v, each left to right as in _accel, less the damping
+    num = coef * x[_FIRST] * x[_SECOND] - (damp + quad * np.abs(x)) * x
+    num[0] += tau_u
+    num[2] += tau_r
+    return num / mass
+
+
+_FIRST = np.array([1, 0, 0])  # v, u, u: first factors of the Coriolis terms of (I1)
+_SECOND = np.array([2, 2, 1])  # r, r, v
+
+
+def _stacked_hull(hull: tuple[float, ...]) -> tuple[np.ndarray, ...]:
+    """The (3, 1) columns :func:`_accel_stacked` takes."""
+    m11, m22, m33, d11, d22, d33, q11, q22, q33 = hull
+    return (
+        np.array([[m22], [-m11], [m11 - m22]]),
+        np.array([[d11], [d22], [d33]]),
+        np.array([[q11], [q22], [q33]]),
+        np.array([[m11], [m22], [m33]]),
+    )
 
 
 def _accel(
@@ -351,26 +390,23 @@ def simulate_segments(
     hull = _hull(model)
     n_r = float(model.params.get(EXPONENT, EXPONENT_DEFAULT))
     u0, v0, r0 = initial_states(record)
-    u, v, r = u0[starts].copy(), v0[starts].copy(), r0[starts].copy()
+    x = np.stack([u0[starts], v0[starts], r0[starts]]).astype(float)  # (u, v, r) x segments
     out = np.empty((3, len(starts), horizon))
     substeps = max(substeps, stable_substeps(hull, record))
     h = record.dt / substeps
+    hh, w = 0.5 * h, h / 6.0
+    rows = _stacked_hull(hull)
+    # RK4 of (I1) on the stacked state: :func:`_accel`'s arithmetic element by element
     for k in range(horizon):
         idx = starts + k
         tu, tr, kr = tau_u[idx], tau_r0[idx], k_rud[idx]
         for _ in range(substeps):
-            a1 = _accel(hull, u, v, r, tu, tr, kr, n_r)
-            a2 = _accel(
-                hull, u + 0.5 * h * a1[0], v + 0.5 * h * a1[1], r + 0.5 * h * a1[2], tu, tr, kr, n_r
-            )
-            a3 = _accel(
-                hull, u + 0.5 * h * a2[0], v + 0.5 * h * a2[1], r + 0.5 * h * a2[2], tu, tr, kr, n_r
-            )
-            a4 = _accel(hull, u + h * a3[0], v + h * a3[1], r + h * a3[2], tu, tr, kr, n_r)
-            u = u + (h / 6.0) * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
-            v = v + (h / 6.0) * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
-            r = r + (h / 6.0) * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2])
-        out[0, :, k], out[1, :, k], out[2, :, k] = u, v, r
+            a1 = _accel_stacked(rows, x, tu, tr, kr, n_r)
+            a2 = _accel_stacked(rows, x + hh * a1, tu, tr, kr, n_r)
+            a3 = _accel_stacked(rows, x + hh * a2, tu, tr, kr, n_r)
+            a4 = _accel_stacked(rows, x + h * a3, tu, tr, kr, n_r)
+            x = x + w * (a1 + 2 * a2 + 2 * a3 + a4)
+        out[:, :, k] = x
     return out
 
 
