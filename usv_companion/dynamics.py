@@ -191,7 +191,10 @@ class Plant:
             and type(tau_r) is float
             and all(type(c) is float for c in state)
         ):
-            return self._step_floats(state, tau_u, tau_r, n, h)
+            return self._step_direct(state, tau_u, tau_r, n, h, math.cos, math.sin, abs)
+        if self.disturbance is None and all(isinstance(c, np.ndarray) for c in state):
+            # a batch: the same arithmetic on arrays, the rate bound over the batch (_amax)
+            return self._step_direct(state, tau_u, tau_r, n, h, np.cos, np.sin, _amax)
 
         def f(t: float, st: tuple[Any, ...]) -> tuple[Any, ...]:
             return self.derivatives(t, st, tau_u, tau_r)  # type: ignore[arg-type]
@@ -205,11 +208,25 @@ class Plant:
             self.t += h
         return state
 
-    def _step_floats(self, state: State, tau_u: float, tau_r: float, n: int, h: float) -> State:
-        """:meth:`step` for one boat on floats with no disturbance: the same arithmetic as
-        :func:`rk4_step` on :meth:`derivatives` (same operations, same order, so the same bits),
-        without the generic tuple machinery; about 3x faster (the daemon's prediction, the
-        SITL and ``simulate`` run it at every step)."""
+    def _step_direct(
+        self,
+        state: State,
+        tau_u: Any,
+        tau_r: Any,
+        n: int,
+        h: float,
+        cos: Callable[[Any], Any],
+        sin: Callable[[Any], Any],
+        mag: Callable[[Any], float],
+    ) -> State:
+        """:meth:`step` with no disturbance: the same arithmetic as :func:`rk4_step` on
+        :meth:`derivatives` (same operations, same order, so the same bits), without the
+        generic tuple machinery; about 3x faster on one boat's floats (the daemon's prediction,
+        the SITL and ``simulate`` run it at every step), a third on a batch's arrays.
+
+        ``cos``, ``sin``: math's for floats, numpy's for arrays (as :meth:`derivatives` picks
+        them); ``mag``: |.| for the rate bound, ``abs`` or :func:`_amax` (as :meth:`rate_bound`).
+        """
         m11, m22, m33, d11, d22, d33 = self._hull
         vn, ve = self.current_ned
         m12 = m11 - m22
@@ -217,13 +234,13 @@ class Plant:
         stable = RK4_STABLE_LH
         hull = self._hull
         for _ in range(n):
-            lh = _rate_bound(hull, abs(u), abs(v), abs(r)) * h
+            lh = _rate_bound(hull, mag(u), mag(v), mag(r)) * h
             if lh > stable and math.isfinite(lh):  # the stiff case: the generic sub-steps
                 x, y, psi, u, v, r = self._substeps((x, y, psi, u, v, r), tau_u, tau_r, h, lh)
                 continue
             hh = 0.5 * h
             # k1 .. k4 of rk4_step, each the six rates of derivatives() (X = Y = N = 0)
-            c, sn = math.cos(psi), math.sin(psi)
+            c, sn = cos(psi), sin(psi)
             a1 = u * c - v * sn + vn
             b1 = u * sn + v * c + ve
             p1 = r
@@ -231,7 +248,7 @@ class Plant:
             v1 = (-m11 * u * r - d22 * v + 0.0) / m22
             r1 = (m12 * u * v - d33 * r + tau_r + 0.0) / m33
             ps, us, vs, rs = psi + hh * p1, u + hh * u1, v + hh * v1, r + hh * r1
-            c, sn = math.cos(ps), math.sin(ps)
+            c, sn = cos(ps), sin(ps)
             a2 = us * c - vs * sn + vn
             b2 = us * sn + vs * c + ve
             p2 = rs
@@ -239,7 +256,7 @@ class Plant:
             v2 = (-m11 * us * rs - d22 * vs + 0.0) / m22
             r2 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
             ps, us, vs, rs = psi + hh * p2, u + hh * u2, v + hh * v2, r + hh * r2
-            c, sn = math.cos(ps), math.sin(ps)
+            c, sn = cos(ps), sin(ps)
             a3 = us * c - vs * sn + vn
             b3 = us * sn + vs * c + ve
             p3 = rs
@@ -247,7 +264,7 @@ class Plant:
             v3 = (-m11 * us * rs - d22 * vs + 0.0) / m22
             r3 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
             ps, us, vs, rs = psi + h * p3, u + h * u3, v + h * v3, r + h * r3
-            c, sn = math.cos(ps), math.sin(ps)
+            c, sn = cos(ps), sin(ps)
             a4 = us * c - vs * sn + vn
             b4 = us * sn + vs * c + ve
             p4 = rs
