@@ -44,6 +44,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from .errors import UsvError
 from .ops import Ops, ScalarOps
 from .vessel import VesselModel
@@ -161,8 +163,12 @@ def drift_angle(
     U_dot = (u * u_dot + v * v_dot) / safe_U
     zero = 0.0 * U
     beta = ops.where(moving, ops.atan2(v, u), zero)
-    # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial
-    w = 1.0 if ops is ScalarOps and U >= U_COURSE else course_weight(U, ops)
+    # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial; for a
+    # batch only where the polynomial's p is exactly 1 for every boat (then it gives 1.0 too)
+    if ops is ScalarOps:
+        w = 1.0 if U >= U_COURSE else course_weight(U, ops)
+    else:
+        w = 1.0 if bool(np.all((U - U_MIN) / (U_COURSE - U_MIN) >= 1.0)) else course_weight(U, ops)
     # positional (beta, v_dot, U, U_dot, beta_s, beta_s_dot, A, B): cheaper than keywords
     return DriftAngle(beta, v_dot, U, U_dot, w * beta, w * beta_dot, w * A_b, w * B_b)
 
