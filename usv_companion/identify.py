@@ -200,6 +200,26 @@ def lag_filter(command: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
     return np.array(vals, dtype=float)
 
 
+_LAG_CACHE: dict[tuple[str, bytes, float, float], np.ndarray] = {}
+
+
+def _lagged(command: np.ndarray, dt: float, lag_s: float) -> np.ndarray:
+    """:func:`lag_filter`, the last few results kept: a fit's finite-difference Jacobian moves
+    one parameter at a time, so most of its evaluations filter the same commands with the same
+    lag. Keyed by the commands' bytes (an exact match); the result is read-only.
+    """
+    key = (command.dtype.str, command.tobytes(), float(dt), float(lag_s))
+    hit = _LAG_CACHE.get(key)
+    if hit is not None and hit.shape == command.shape:
+        return hit
+    out = lag_filter(command, dt, lag_s)
+    out.setflags(write=False)
+    if len(_LAG_CACHE) > 8:
+        _LAG_CACHE.clear()
+    _LAG_CACHE[key] = out
+    return out
+
+
 def _thrust(a: np.ndarray, f_fwd: float, f_rev: float) -> np.ndarray:
     return np.where(a >= 0.0, a * f_fwd, a * f_rev)
 
@@ -239,11 +259,11 @@ def actuator_forces(
     if model.kind == "skid":
         asym = model.asymmetry or max(1.0, p["F_fwd"] / p["F_rev"])
         left, right = _skid_outputs(thr, steer, asym)
-        fl = _thrust(lag_filter(left, dt, lag), p["F_fwd"], p["F_rev"])
-        fr = _thrust(lag_filter(right, dt, lag), p["F_fwd"], p["F_rev"])
+        fl = _thrust(_lagged(left, dt, lag), p["F_fwd"], p["F_rev"])
+        fr = _thrust(_lagged(right, dt, lag), p["F_fwd"], p["F_rev"])
         return fl + fr, (fl - fr) * p["y"], np.zeros_like(thr)
-    tau_u = _thrust(lag_filter(thr, dt, lag), p["F_fwd"], p["F_rev"])
-    a_steer = lag_filter(steer, dt, lag)
+    tau_u = _thrust(_lagged(thr, dt, lag), p["F_fwd"], p["F_rev"])
+    a_steer = _lagged(steer, dt, lag)
     if model.kind == "steer-throttle":
         return tau_u, p["K_r"] * a_steer, np.zeros_like(thr)
     return tau_u, np.zeros_like(thr), p["c_r"] * a_steer
