@@ -48,6 +48,7 @@ import numpy as np
 
 from .errors import UsvError
 from .ops import Ops, ScalarOps
+from .records import new_record
 from .vessel import VesselModel
 
 U_MIN = 0.1  # speed below which beta and s_dot are held at 0 and the heading is steered (m/s)
@@ -170,7 +171,7 @@ def drift_angle(
     else:
         w = 1.0 if bool(np.all((U - U_MIN) / (U_COURSE - U_MIN) >= 1.0)) else course_weight(U, ops)
     # positional (beta, v_dot, U, U_dot, beta_s, beta_s_dot, A, B): cheaper than keywords
-    return DriftAngle(beta, v_dot, U, U_dot, w * beta, w * beta_dot, w * A_b, w * B_b)
+    return new_record(DriftAngle, (beta, v_dot, U, U_dot, w * beta, w * beta_dot, w * A_b, w * B_b))
 
 
 def yaw_law(

@@ -53,6 +53,7 @@ from .guidance import LookAhead, with_integral
 from .mission.model import SpeedProfile
 from .ops import ArrayOps, Ops, ScalarOps
 from .paths import Path
+from .records import new_record
 from .speed_governor import SpeedGovernor
 from .vessel import VesselModel
 
@@ -316,8 +317,10 @@ def simulate_batch(
         if governor is not None:
             u_d, u_d_dot, u_d_ddot = gov_g * speed, gov_rates[0] * speed, gov_rates[1] * speed
         current = None if observer is None else (o_now[2], o_now[3])
-        ref = Reference(u_d, u_d_dot, u_d_ddot, current, z_now)
-        out = control_law(setup, VesselState(*meas), path.eval(s_now), ref, ops)
+        ref = new_record(Reference, (u_d, u_d_dot, u_d_ddot, current, z_now))
+        # a sensor's tuple is checked by the plain call; the plant's has the six fields
+        vs = VesselState(*meas) if sensor is not None else new_record(VesselState, meas)
+        out = control_law(setup, vs, path.eval(s_now), ref, ops)
         if observer is None:
             return out, (), u_g, v_g, speed
         o_dot = observer.rates(vessel, meas[2], meas[3], meas[4], meas[5], out.tau_u, o_now, ops)

@@ -48,7 +48,7 @@ from .guidance import (
 )
 from .ops import Ops, ScalarOps
 from .paths import Path, PathSample
-from .records import LawOutput, LawSetup, Reference, VesselState
+from .records import LawOutput, LawSetup, Reference, VesselState, new_record
 from .vessel import VesselModel
 
 __all__ = [
@@ -181,7 +181,7 @@ def control_law(
     zero = 0.0 * U
     s_dot = ops.where(moving, U * los.h, zero)
     # 5. rates (4)
-    motion = BodyMotion(u, v, u_dot, drift.v_dot)
+    motion = new_record(BodyMotion, (u, v, u_dot, drift.v_dot))
     d = error_rates(e, drift.beta, motion, r, geo.K, s_dot, ops)
     x_e_dot, y_e_dot, chi_dot = d
     phi_los_dot, h_dot, num1 = los_rates(guidance, los, y_e, x_e, x_e_dot, y_e_dot, ops)
@@ -214,7 +214,9 @@ def control_law(
         theta3 = chi_dot - phi_los_dot
         # drift._replace(A=zero, B=zero), positional: _replace costs as much as the yaw law
         b = drift
-        drift = DriftAngle(b.beta, b.v_dot, b.U, b.U_dot, b.beta_s, b.beta_s_dot, zero, zero)
+        drift = new_record(
+            DriftAngle, (b.beta, b.v_dot, b.U, b.U_dot, b.beta_s, b.beta_s_dot, zero, zero)
+        )
     else:
         theta2 = ops.wrap(chi + drift.beta_s - phi_los)
         theta3 = chi_dot + drift.beta_s_dot - phi_los_dot
@@ -241,27 +243,30 @@ def control_law(
             _integrator_rate(theta1, tau_u_cmd - tau_u, z_u, vessel.z_u_max_m, ops),
             _integrator_rate(theta2, tau_r_cmd - tau_r, z_r, vessel.z_r_max_rad_s, ops),
         )
-    # positional, in LawOutput's field order: a keyword call costs twice as much (issue 10)
-    return LawOutput(
-        tau_u,
-        tau_r,
-        tau_u_cmd,
-        tau_r_cmd,
-        s_dot,
-        x_e,
-        y_e,
-        phi_e,
-        phi_los,
-        theta1,
-        theta2,
-        theta3,
-        drift.beta,  # beta
-        U,
-        r_dot_cmd,
-        z_dot,
-        phi_los_dot,
-        z_u,
-        z_r,
+    # every field, in LawOutput's order: a keyword call costs twice as much (issue 10)
+    return new_record(
+        LawOutput,
+        (
+            tau_u,
+            tau_r,
+            tau_u_cmd,
+            tau_r_cmd,
+            s_dot,
+            x_e,
+            y_e,
+            phi_e,
+            phi_los,
+            theta1,
+            theta2,
+            theta3,
+            drift.beta,  # beta
+            U,
+            r_dot_cmd,
+            z_dot,
+            phi_los_dot,
+            z_u,
+            z_r,
+        ),
     )
 
 

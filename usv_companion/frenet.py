@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 from .ops import ArrayOps, Ops, ScalarOps
 from .paths import PathSample
+from .records import new_record
 
 __all__ = [
     "ArrayOps",
@@ -76,7 +77,9 @@ def serret_frenet_errors(
     dy = y - geo.y
     c = ops.cos(geo.phi)
     sn = ops.sin(geo.phi)
-    return PathErrors(c * dx + sn * dy, -sn * dx + c * dy, ops.wrap(psi + beta - geo.phi))
+    return new_record(
+        PathErrors, (c * dx + sn * dy, -sn * dx + c * dy, ops.wrap(psi + beta - geo.phi))
+    )
 
 
 def error_rates(
@@ -91,10 +94,13 @@ def error_rates(
     """
     chi = e.phi_e - beta
     c, sn = ops.cos(chi), ops.sin(chi)
-    return ErrorRates(
-        K * s_dot * e.y_e - s_dot + m.u * c - m.v * sn,
-        -K * s_dot * e.x_e + m.u * sn + m.v * c,
-        r - K * s_dot,
+    return new_record(
+        ErrorRates,
+        (
+            K * s_dot * e.y_e - s_dot + m.u * c - m.v * sn,
+            -K * s_dot * e.x_e + m.u * sn + m.v * c,
+            r - K * s_dot,
+        ),
     )
 
 

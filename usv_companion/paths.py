@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .errors import PathError
+from .records import new_record
 
 ArrayLike = Any  # float or numpy array
 
@@ -182,8 +183,9 @@ class Line(Path):
 
     def _eval(self, s: ArrayLike) -> PathSample:
         zero = 0.0 * s
-        return PathSample(
-            self.p0[0] + self._c * s, self.p0[1] + self._s * s, self.phi + zero, zero, zero
+        return new_record(
+            PathSample,
+            (self.p0[0] + self._c * s, self.p0[1] + self._s * s, self.phi + zero, zero, zero),
         )
 
 
@@ -221,12 +223,15 @@ class Arc(Path):
         a = self.start_angle + self.sign * s / self.radius
         if not isinstance(s, np.ndarray):
             phi = (a + self.sign * math.pi / 2 + math.pi) % (2 * math.pi) - math.pi
-            return PathSample(
-                self.center[0] + self.radius * math.cos(a),
-                self.center[1] + self.radius * math.sin(a),
-                phi,
-                self.sign / self.radius,
-                0.0,
+            return new_record(
+                PathSample,
+                (
+                    self.center[0] + self.radius * math.cos(a),
+                    self.center[1] + self.radius * math.sin(a),
+                    phi,
+                    self.sign / self.radius,
+                    0.0,
+                ),
             )
         c, sn = np.cos(a), np.sin(a)
         zero = 0.0 * s
@@ -425,7 +430,7 @@ class Parametric(Path):
             sp2 * sp2 * sp2
         )
         phi = float(np.arctan2(dya, dxa)[0])
-        return PathSample(x, y, phi, K, dK)
+        return new_record(PathSample, (x, y, phi, K, dK))
 
 
 class Composite(Path):

@@ -26,6 +26,12 @@ if TYPE_CHECKING:
 
 STATE_FIELDS: tuple[str, ...] = ("x", "y", "psi", "u", "v", "r")
 
+new_record = tuple.__new__
+"""``new_record(Record, (a, b, ...))`` is ``Record(a, b, ...)`` for a NamedTuple given every
+field in order: the same tuple, without the Python-level ``__new__`` the NamedTuple wraps around
+``tuple.__new__`` (0.15 us instead of 0.5 us). For the records built several times per law
+evaluation (issue 10); elsewhere the plain call reads better."""
+
 
 class VesselState(NamedTuple):
     """Pose in local NED and body velocities over ground: eta = (x, y, psi), nu = (u, v, r)."""

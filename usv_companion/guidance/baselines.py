@@ -86,6 +86,7 @@ from typing import Any, ClassVar, Literal
 
 from ..errors import UsvError
 from ..ops import Ops, ScalarOps
+from ..records import new_record
 from .los import ClassicLOS, GuidanceTerms, ImprovedLOS, LookAhead, LosTerms
 
 Reference = Literal["course", "heading"]
@@ -207,7 +208,7 @@ class IntegralLOS(_OneStateOnBase):
         z_ddot = sigma_dot * rate + sigma * rate_dot
         e_ddot = y_e_ddot + k * z_ddot
         a, a_dot, a_ddot = _atan_rates(e, e_dot, e_ddot, delta, delta_dot, delta_ddot, ops)
-        return GuidanceTerms(a, a_dot, a_ddot, (z_dot,))
+        return new_record(GuidanceTerms, (a, a_dot, a_ddot, (z_dot,)))
 
 
 @dataclass(frozen=True)
@@ -278,7 +279,7 @@ class AdaptiveLOS(_OneStateOnBase):
             z_dot = ops.where(held, zero, z_dot)
             z_ddot = ops.where(held, zero, z_ddot)
         a, a_dot, a_ddot = _atan_rates(y_e, y_e_dot, y_e_ddot, delta, delta_dot, delta_ddot, ops)
-        return GuidanceTerms(a - beta_hat, a_dot - z_dot, a_ddot - z_ddot, (z_dot,))
+        return new_record(GuidanceTerms, (a - beta_hat, a_dot - z_dot, a_ddot - z_ddot, (z_dot,)))
 
 
 # --- The vessel profile's integral on the mission's law ------------------------------------------

@@ -32,6 +32,7 @@ from typing import Any, NamedTuple, Protocol
 
 from ..errors import UsvError
 from ..ops import Ops, ScalarOps
+from ..records import new_record
 
 
 class LookAhead(Protocol):
@@ -155,7 +156,7 @@ def los_terms(law: LookAhead, x_e: Any, y_e: Any, ops: Ops = ScalarOps) -> LosTe
     delta, d_delta, dd_delta = law.lookahead(x_e, ops)
     w2 = delta * delta + y_e * y_e
     h = (delta + law.k_x * x_e) / ops.sqrt(w2)
-    return LosTerms(-ops.atan2(y_e, delta), delta, d_delta, dd_delta, w2, h)
+    return new_record(LosTerms, (-ops.atan2(y_e, delta), delta, d_delta, dd_delta, w2, h))
 
 
 def los_rates(
