@@ -185,11 +185,17 @@ class Plant:
         """
         n = max(1, math.ceil(duration / self.dt - 1e-9))
         h = duration / n
-        if (
+        x, y, psi, u, v, r = state
+        if (  # unrolled: a generator over the state costs as much as a tenth of the step
             self.disturbance is None
             and type(tau_u) is float
             and type(tau_r) is float
-            and all(type(c) is float for c in state)
+            and type(x) is float
+            and type(y) is float
+            and type(psi) is float
+            and type(u) is float
+            and type(v) is float
+            and type(r) is float
         ):
             return self._step_direct(state, tau_u, tau_r, n, h, math.cos, math.sin, abs)
         if self.disturbance is None and all(isinstance(c, np.ndarray) for c in state):
