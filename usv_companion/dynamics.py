@@ -197,10 +197,14 @@ class Plant:
             and type(v) is float
             and type(r) is float
         ):
-            return self._step_direct(state, tau_u, tau_r, n, h, math.cos, math.sin, abs)
-        if self.disturbance is None and all(isinstance(c, np.ndarray) for c in state):
-            # a batch: the same arithmetic on arrays, the rate bound over the batch (_amax)
-            return self._step_direct(state, tau_u, tau_r, n, h, np.cos, np.sin, _amax)
+            return self._step_floats(state, tau_u, tau_r, n, h)
+        if (
+            self.disturbance is None
+            and all(isinstance(c, np.ndarray) for c in state)
+            and len({c.shape for c in state}) == 1
+            and np.ndim(x) == 1
+        ):
+            return self._step_stacked(state, tau_u, tau_r, n, h)
 
         def f(t: float, st: tuple[Any, ...]) -> tuple[Any, ...]:
             return self.derivatives(t, st, tau_u, tau_r)  # type: ignore[arg-type]
@@ -214,25 +218,11 @@ class Plant:
             self.t += h
         return state
 
-    def _step_direct(
-        self,
-        state: State,
-        tau_u: Any,
-        tau_r: Any,
-        n: int,
-        h: float,
-        cos: Callable[[Any], Any],
-        sin: Callable[[Any], Any],
-        mag: Callable[[Any], float],
-    ) -> State:
-        """:meth:`step` with no disturbance: the same arithmetic as :func:`rk4_step` on
-        :meth:`derivatives` (same operations, same order, so the same bits), without the
-        generic tuple machinery; about 3x faster on one boat's floats (the daemon's prediction,
-        the SITL and ``simulate`` run it at every step), a third on a batch's arrays.
-
-        ``cos``, ``sin``: math's for floats, numpy's for arrays (as :meth:`derivatives` picks
-        them); ``mag``: |.| for the rate bound, ``abs`` or :func:`_amax` (as :meth:`rate_bound`).
-        """
+    def _step_floats(self, state: State, tau_u: float, tau_r: float, n: int, h: float) -> State:
+        """:meth:`step` for one boat on floats with no disturbance: the same arithmetic as
+        :func:`rk4_step` on :meth:`derivatives` (same operations, same order, so the same bits),
+        without the generic tuple machinery; about 3x faster (the daemon's prediction, the
+        SITL and ``simulate`` run it at every step)."""
         m11, m22, m33, d11, d22, d33 = self._hull
         vn, ve = self.current_ned
         m12 = m11 - m22
@@ -240,13 +230,13 @@ class Plant:
         stable = RK4_STABLE_LH
         hull = self._hull
         for _ in range(n):
-            lh = _rate_bound(hull, mag(u), mag(v), mag(r)) * h
+            lh = _rate_bound(hull, abs(u), abs(v), abs(r)) * h
             if lh > stable and math.isfinite(lh):  # the stiff case: the generic sub-steps
                 x, y, psi, u, v, r = self._substeps((x, y, psi, u, v, r), tau_u, tau_r, h, lh)
                 continue
             hh = 0.5 * h
             # k1 .. k4 of rk4_step, each the six rates of derivatives() (X = Y = N = 0)
-            c, sn = cos(psi), sin(psi)
+            c, sn = math.cos(psi), math.sin(psi)
             a1 = u * c - v * sn + vn
             b1 = u * sn + v * c + ve
             p1 = r
@@ -254,7 +244,7 @@ class Plant:
             v1 = (-m11 * u * r - d22 * v + 0.0) / m22
             r1 = (m12 * u * v - d33 * r + tau_r + 0.0) / m33
             ps, us, vs, rs = psi + hh * p1, u + hh * u1, v + hh * v1, r + hh * r1
-            c, sn = cos(ps), sin(ps)
+            c, sn = math.cos(ps), math.sin(ps)
             a2 = us * c - vs * sn + vn
             b2 = us * sn + vs * c + ve
             p2 = rs
@@ -262,7 +252,7 @@ class Plant:
             v2 = (-m11 * us * rs - d22 * vs + 0.0) / m22
             r2 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
             ps, us, vs, rs = psi + hh * p2, u + hh * u2, v + hh * v2, r + hh * r2
-            c, sn = cos(ps), sin(ps)
+            c, sn = math.cos(ps), math.sin(ps)
             a3 = us * c - vs * sn + vn
             b3 = us * sn + vs * c + ve
             p3 = rs
@@ -270,7 +260,7 @@ class Plant:
             v3 = (-m11 * us * rs - d22 * vs + 0.0) / m22
             r3 = (m12 * us * vs - d33 * rs + tau_r + 0.0) / m33
             ps, us, vs, rs = psi + h * p3, u + h * u3, v + h * v3, r + h * r3
-            c, sn = cos(ps), sin(ps)
+            c, sn = math.cos(ps), math.sin(ps)
             a4 = us * c - vs * sn + vn
             b4 = us * sn + vs * c + ve
             p4 = rs
@@ -285,6 +275,49 @@ class Plant:
             v = v + w * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
             r = r + w * (r1 + 2.0 * r2 + 2.0 * r3 + r4)
             self.t += h
+        return (x, y, psi, u, v, r)
+
+    def _step_stacked(self, state: State, tau_u: Any, tau_r: Any, n: int, h: float) -> State:
+        """:meth:`_step_floats` for a batch (every state component an array of one shape): the
+        RK4 stages and the final sum of (psi, u, v, r) on one (4, n_boats) array, so that each
+        takes one numpy call instead of four; the rates element by element as
+        :meth:`derivatives` computes them (same operations, same order, so the same bits), the
+        rate bound over the batch (:func:`_amax`, as :meth:`rate_bound`)."""
+        m11, m22, m33, d11, d22, d33 = self._hull
+        vn, ve = self.current_ned
+        m12 = m11 - m22
+        hull = self._hull
+        stable = RK4_STABLE_LH
+        x, y = state[0], state[1]
+        Y = np.array(state[2:], dtype=float)  # rows psi, u, v, r
+        k = [np.empty_like(Y) for _ in range(4)]  # the four stages' rates of (psi, u, v, r)
+        hh, w = 0.5 * h, h / 6.0
+        for _ in range(n):
+            psi, u, v, r = Y
+            lh = _rate_bound(hull, _amax(u), _amax(v), _amax(r)) * h
+            if lh > stable and math.isfinite(lh):  # the stiff case: the generic sub-steps
+                x, y, *rest = self._substeps((x, y, psi, u, v, r), tau_u, tau_r, h, lh)
+                Y = np.array(rest, dtype=float)
+                continue
+            at = Y  # the stage's (psi, u, v, r)
+            xy = []
+            aheads: tuple[float | None, ...] = (hh, hh, h, None)  # to the next stage
+            for ks, ahead in zip(k, aheads, strict=True):
+                ps, us, vs, rs = at
+                c, sn = np.cos(ps), np.sin(ps)
+                xy.append((us * c - vs * sn + vn, us * sn + vs * c + ve))
+                ks[0] = rs
+                np.divide(m22 * vs * rs - d11 * us + tau_u + 0.0, m11, out=ks[1])
+                np.divide(-m11 * us * rs - d22 * vs + 0.0, m22, out=ks[2])
+                np.divide(m12 * us * vs - d33 * rs + tau_r + 0.0, m33, out=ks[3])
+                if ahead is not None:
+                    at = Y + ahead * ks
+            (a1, b1), (a2, b2), (a3, b3), (a4, b4) = xy
+            x = x + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            y = y + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            Y = Y + w * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+            self.t += h
+        psi, u, v, r = Y
         return (x, y, psi, u, v, r)
 
     def _substeps(self, state: State, tau_u: float, tau_r: float, h: float, lh: float) -> State:
