@@ -159,9 +159,10 @@ def drift_angle(
     v_ddot0 = -a * u_r_dot * r - b * v_r_dot - r * r * v_c  # v_ddot at r_dot = 0
     Bv = -a * u_r - u_c
     beta_dot = (u * v_dot - v * u_dot) / safe_U2
-    A_b = (u * v_ddot0 - v * u_ddot) / safe_U2 - 2.0 * beta_dot * (u * u_dot + v * v_dot) / safe_U2
+    uu_dot = u * u_dot + v * v_dot  # U U_dot, in A_b and U_dot
+    A_b = (u * v_ddot0 - v * u_ddot) / safe_U2 - 2.0 * beta_dot * uu_dot / safe_U2
     B_b = u * Bv / safe_U2
-    U_dot = (u * u_dot + v * v_dot) / safe_U
+    U_dot = uu_dot / safe_U
     zero = 0.0 * U
     beta = ops.where(moving, ops.atan2(v, u), zero)
     # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial; for a
