@@ -44,8 +44,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from .errors import UsvError
 from .ops import Ops, ScalarOps
+from .records import new_record
 from .vessel import VesselModel
 
 U_MIN = 0.1  # speed below which beta and s_dot are held at 0 and the heading is steered (m/s)
@@ -156,15 +159,20 @@ def drift_angle(
     v_ddot0 = -a * u_r_dot * r - b * v_r_dot - r * r * v_c  # v_ddot at r_dot = 0
     Bv = -a * u_r - u_c
     beta_dot = (u * v_dot - v * u_dot) / safe_U2
-    A_b = (u * v_ddot0 - v * u_ddot) / safe_U2 - 2.0 * beta_dot * (u * u_dot + v * v_dot) / safe_U2
+    uu_dot = u * u_dot + v * v_dot  # U U_dot, in A_b and U_dot
+    A_b = (u * v_ddot0 - v * u_ddot) / safe_U2 - 2.0 * beta_dot * uu_dot / safe_U2
     B_b = u * Bv / safe_U2
-    U_dot = (u * u_dot + v * v_dot) / safe_U
+    U_dot = uu_dot / safe_U
     zero = 0.0 * U
     beta = ops.where(moving, ops.atan2(v, u), zero)
-    # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial
-    w = 1.0 if ops is ScalarOps and U >= U_COURSE else course_weight(U, ops)
+    # the paper's regime (U >= U_COURSE) needs no blend: w = 1 without the polynomial; for a
+    # batch only where the polynomial's p is exactly 1 for every boat (then it gives 1.0 too)
+    if ops is ScalarOps:
+        w = 1.0 if U >= U_COURSE else course_weight(U, ops)
+    else:
+        w = 1.0 if bool(np.all((U - U_MIN) / (U_COURSE - U_MIN) >= 1.0)) else course_weight(U, ops)
     # positional (beta, v_dot, U, U_dot, beta_s, beta_s_dot, A, B): cheaper than keywords
-    return DriftAngle(beta, v_dot, U, U_dot, w * beta, w * beta_dot, w * A_b, w * B_b)
+    return new_record(DriftAngle, (beta, v_dot, U, U_dot, w * beta, w * beta_dot, w * A_b, w * B_b))
 
 
 def yaw_law(

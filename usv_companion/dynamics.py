@@ -62,7 +62,7 @@ MAX_SUBSTEPS = 1000  # most RK4 sub-steps one internal step is split into (-)
 
 def axpy(a: float, x: Sequence[Any], y: Sequence[Any]) -> tuple[Any, ...]:
     """x + a y, component-wise over state tuples."""
-    return tuple(xi + a * yi for xi, yi in zip(x, y, strict=True))
+    return tuple([xi + a * yi for xi, yi in zip(x, y, strict=True)])  # a list: no generator
 
 
 def rk4_step(
@@ -71,14 +71,24 @@ def rk4_step(
     state: tuple[Any, ...],
     dt: float,
 ) -> tuple[Any, ...]:
-    """One classic fourth-order Runge-Kutta step of state_dot = f(t, state)."""
+    """One classic fourth-order Runge-Kutta step of state_dot = f(t, state).
+
+    The stages x + (dt/2) k written out as list comprehensions (:func:`axpy`'s arithmetic, in
+    the same order, so the same bits) and dt/6 taken once: this runs at every step of the
+    continuous mode and of the batch's plant.
+    """
+    hh = 0.5 * dt
+    th = t + hh
     k1 = f(t, state)
-    k2 = f(t + 0.5 * dt, axpy(0.5 * dt, state, k1))
-    k3 = f(t + 0.5 * dt, axpy(0.5 * dt, state, k2))
-    k4 = f(t + dt, axpy(dt, state, k3))
+    k2 = f(th, tuple([xi + hh * yi for xi, yi in zip(state, k1, strict=True)]))
+    k3 = f(th, tuple([xi + hh * yi for xi, yi in zip(state, k2, strict=True)]))
+    k4 = f(t + dt, tuple([xi + dt * yi for xi, yi in zip(state, k3, strict=True)]))
+    w = dt / 6.0
     return tuple(
-        s + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-        for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
+        [
+            s + w * (a + 2.0 * b + 2.0 * c + d)
+            for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
+        ]
     )
 
 
@@ -111,7 +121,10 @@ class Plant:
         """(x_dot, y_dot, psi_dot, u_r_dot, v_r_dot, r_dot) of eq. (1)-(2)."""
         _x, _y, psi, u, v, r = state
         m11, m22, m33, d11, d22, d33 = self._hull
-        c, s = _cos(psi), _sin(psi)
+        if isinstance(psi, np.ndarray):  # _cos, _sin inlined: a call less on every RK4 stage
+            c, s = np.cos(psi), np.sin(psi)
+        else:
+            c, s = math.cos(psi), math.sin(psi)
         vn, ve = self.current_ned
         X = Y = N = 0.0
         if self.disturbance is not None:
@@ -172,13 +185,26 @@ class Plant:
         """
         n = max(1, math.ceil(duration / self.dt - 1e-9))
         h = duration / n
-        if (
+        x, y, psi, u, v, r = state
+        if (  # unrolled: a generator over the state costs as much as a tenth of the step
             self.disturbance is None
             and type(tau_u) is float
             and type(tau_r) is float
-            and all(type(c) is float for c in state)
+            and type(x) is float
+            and type(y) is float
+            and type(psi) is float
+            and type(u) is float
+            and type(v) is float
+            and type(r) is float
         ):
             return self._step_floats(state, tau_u, tau_r, n, h)
+        if (
+            self.disturbance is None
+            and all(isinstance(c, np.ndarray) for c in state)
+            and len({c.shape for c in state}) == 1
+            and np.ndim(x) == 1
+        ):
+            return self._step_stacked(state, tau_u, tau_r, n, h)
 
         def f(t: float, st: tuple[Any, ...]) -> tuple[Any, ...]:
             return self.derivatives(t, st, tau_u, tau_r)  # type: ignore[arg-type]
@@ -251,6 +277,49 @@ class Plant:
             self.t += h
         return (x, y, psi, u, v, r)
 
+    def _step_stacked(self, state: State, tau_u: Any, tau_r: Any, n: int, h: float) -> State:
+        """:meth:`_step_floats` for a batch (every state component an array of one shape): the
+        RK4 stages and the final sum of (psi, u, v, r) on one (4, n_boats) array, so that each
+        takes one numpy call instead of four; the rates element by element as
+        :meth:`derivatives` computes them (same operations, same order, so the same bits), the
+        rate bound over the batch (:func:`_amax`, as :meth:`rate_bound`)."""
+        m11, m22, m33, d11, d22, d33 = self._hull
+        vn, ve = self.current_ned
+        m12 = m11 - m22
+        hull = self._hull
+        stable = RK4_STABLE_LH
+        x, y = state[0], state[1]
+        Y = np.array(state[2:], dtype=float)  # rows psi, u, v, r
+        k = [np.empty_like(Y) for _ in range(4)]  # the four stages' rates of (psi, u, v, r)
+        hh, w = 0.5 * h, h / 6.0
+        for _ in range(n):
+            psi, u, v, r = Y
+            lh = _rate_bound(hull, _amax(u), _amax(v), _amax(r)) * h
+            if lh > stable and math.isfinite(lh):  # the stiff case: the generic sub-steps
+                x, y, *rest = self._substeps((x, y, psi, u, v, r), tau_u, tau_r, h, lh)
+                Y = np.array(rest, dtype=float)
+                continue
+            at = Y  # the stage's (psi, u, v, r)
+            xy = []
+            aheads: tuple[float | None, ...] = (hh, hh, h, None)  # to the next stage
+            for ks, ahead in zip(k, aheads, strict=True):
+                ps, us, vs, rs = at
+                c, sn = np.cos(ps), np.sin(ps)
+                xy.append((us * c - vs * sn + vn, us * sn + vs * c + ve))
+                ks[0] = rs
+                np.divide(m22 * vs * rs - d11 * us + tau_u + 0.0, m11, out=ks[1])
+                np.divide(-m11 * us * rs - d22 * vs + 0.0, m22, out=ks[2])
+                np.divide(m12 * us * vs - d33 * rs + tau_r + 0.0, m33, out=ks[3])
+                if ahead is not None:
+                    at = Y + ahead * ks
+            (a1, b1), (a2, b2), (a3, b3), (a4, b4) = xy
+            x = x + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            y = y + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            Y = Y + w * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+            self.t += h
+        psi, u, v, r = Y
+        return (x, y, psi, u, v, r)
+
     def _substeps(self, state: State, tau_u: float, tau_r: float, h: float, lh: float) -> State:
         """One internal step of ``h`` split into k RK4 sub-steps (see :meth:`step`)."""
 
@@ -277,7 +346,10 @@ class Plant:
         """Body-frame velocity over ground (u, v) = nu_r + R(psi)^T V_c, as GPS sees it."""
         _, _, psi, u_r, v_r, _ = state
         vn, ve = self.current_ned
-        c, s = _cos(psi), _sin(psi)
+        if isinstance(psi, np.ndarray):  # _cos, _sin inlined (twice per control step)
+            c, s = np.cos(psi), np.sin(psi)
+        else:
+            c, s = math.cos(psi), math.sin(psi)
         return u_r + c * vn + s * ve, v_r - s * vn + c * ve
 
     def ground_velocity_ned(self, state: State) -> tuple[Any, Any]:
