@@ -48,6 +48,10 @@ def pymap3d_on_floats() -> ModuleType:
     )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    # pymap3d's dependencies (logging, datetime, dateutil, ...) loaded the ordinary way first:
+    # imported only while numpy is hidden they would be dropped below, and a later import
+    # would make a second logging, threading, typing... beside the copy pymap3d holds
+    importlib.import_module("pymap3d")
     before = set(sys.modules)
     had_numpy, numpy = "numpy" in sys.modules, sys.modules.get("numpy")
     sys.modules[_PRIVATE] = module

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import random
 import socket
+import subprocess
 import sys
 from collections.abc import Iterator
 
@@ -65,6 +66,24 @@ def test_the_float_copy_of_pymap3d_leaves_numpy_and_pymap3d_alone() -> None:
     assert sys.modules["numpy"] is numpy and sys.modules["pymap3d"] is pymap3d
     assert pymap3d.ecef.asarray is numpy.asarray  # the real one still runs on numpy
     assert isinstance(pm.ned2geodetic(1.0, 2.0, 0.0, *ORIGIN, 0.0)[0], float)
+
+
+def test_the_float_copy_imported_first_leaves_one_copy_of_each_module_it_uses() -> None:
+    """Imported before logging, threading, ... (a script's first import), the private copy's
+    modules use the ones everybody else then imports, not copies dropped from sys.modules."""
+    probe = (
+        "import sys, types, sitl.geodesy\n"
+        "import logging, threading, datetime, typing, dataclasses\n"
+        "bad = sorted({(n, v.__name__) for n, m in list(sys.modules.items())\n"
+        "    if n.startswith('sitl._pymap3d_on_floats') for v in vars(m).values()\n"
+        "    if isinstance(v, types.ModuleType) and not v.__name__.startswith('sitl.')\n"
+        "    and sys.modules.get(v.__name__, v) is not v})\n"
+        "print(bad)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True
+    )
+    assert done.stdout.strip() == "[]", done.stdout
 
 
 def reference_e7(srv: Server) -> tuple[int, int]:
