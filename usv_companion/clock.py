@@ -22,11 +22,9 @@ import selectors
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol, TypeVar
+from typing import Protocol, TypeVar
 
 T = TypeVar("T")
-_isfinite = math.isfinite
-_log = math.log
 
 
 class Clock(Protocol):
@@ -224,21 +222,18 @@ class Histogram:
         self.max = -math.inf
 
     def add(self, value: float) -> None:
-        if not _isfinite(value):
+        if not math.isfinite(value):
             return
         self.count += 1
         self.total += value
-        if value < self.min:  # min(self.min, value), value finite
-            self.min = value
-        if value > self.max:  # max(self.max, value)
-            self.max = value
-        lo = self.lo
-        if value < lo:
+        self.min = min(self.min, value)
+        self.max = max(self.max, value)
+        if value < self.lo:
             self._counts[0] += 1
         elif value >= self.hi:
             self._counts[-1] += 1
         else:
-            self._counts[1 + int(_log(value / lo) * self._scale)] += 1
+            self._counts[1 + int(math.log(value / self.lo) * self._scale)] += 1
 
     @property
     def mean(self) -> float | None:
@@ -273,9 +268,9 @@ class Histogram:
 # --------------------------------------------------------------------------- the tick loop
 
 
-class Tick(NamedTuple):
-    """One tick of :class:`Ticker` as its body sees it (a NamedTuple: one is made per tick,
-    and it is the cheapest immutable record)."""
+@dataclass(frozen=True)
+class Tick:
+    """One tick of :class:`Ticker` as its body sees it."""
 
     index: int  # schedule index k of this tick
     deadline: float  # when it was due (s, clock time)

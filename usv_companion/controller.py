@@ -345,13 +345,10 @@ class Controller:
 
     def step(self, state: VesselState, dt: float) -> ControlStep:
         """Evaluate the law, then advance s by s_dot dt (held over the period, as ZOH)."""
-        path = self.path
+        law = self.evaluate(state)
         s = self.s
-        if s is None:  # :meth:`evaluate`, written out (this runs at every tick)
-            s = self.s = path.project(state.x, state.y)
-        ref = Reference(self.speed_at(s), 0.0, 0.0, self.current, self.z)  # u_d, its rates 0
-        law = control_law(self.setup, state, path.eval(s), ref)
-        done = (not path.closed) and s >= path.length
+        assert s is not None
+        done = (not self.path.closed) and s >= self.path.length
         self.s = s + law.s_dot * dt
         if law.z_dot:
             self.z = tuple(zi + dzi * dt for zi, dzi in zip(self.z, law.z_dot, strict=True))

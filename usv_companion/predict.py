@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any, NamedTuple
+from dataclasses import dataclass
 
 from .controller import VesselState
 from .dynamics import Plant
@@ -52,13 +52,11 @@ from .vessel import VesselModel
 MAX_HORIZON_S = 1.0  # longest prediction (s)
 MAX_STEP_S = 0.02  # RK4 step of the model prediction (s): one or two steps per tick
 HISTORY_S = 2.0  # how much input history is kept (s)
-_remainder = math.remainder
-_TWO_PI = 2 * math.pi
 
 
-class InputSample(NamedTuple):
-    """An input applied from ``t`` until the next sample (ZOH). A NamedTuple: one is made at
-    every tick, and it is the cheapest immutable record."""
+@dataclass(frozen=True)
+class InputSample:
+    """An input applied from ``t`` until the next sample (ZOH)."""
 
     t: float  # s, our clock
     tau_u: float  # N
@@ -122,20 +120,14 @@ def predict_kinematic(state: VesselState, dt: float) -> VesselState:
 
 
 _PLANTS: dict[tuple[int, float], Plant] = {}
-_LAST_PLANT: list[Any] = [None, None, None]  # (vessel, dt, plant) of the last _plant call
 
 
 def _plant(vessel: VesselModel, dt: float) -> Plant:
-    """One plant per hull and step, made once (its clock ``t`` is not used here); the last
-    one asked for is at hand without the dictionary (the daemon asks for one, every tick)."""
-    last = _LAST_PLANT
-    if last[0] is vessel and last[1] == dt:
-        return last[2]  # type: ignore[no-any-return]
+    """One plant per hull and step, made once (its clock ``t`` is not used here)."""
     key = (id(vessel), dt)
     plant = _PLANTS.get(key)
     if plant is None or plant.vessel is not vessel:
         plant = _PLANTS[key] = Plant(vessel, dt=dt)
-    last[:] = (vessel, dt, plant)
     return plant
 
 
@@ -148,11 +140,11 @@ def predict_model(
     """Integrate eq. (1)-(2) through piecewise-constant inputs with the SITL's own plant (RK4,
     each segment in equal steps <= ``max_step``)."""
     plant = _plant(vessel, max_step)
-    st = tuple(state)  # state.as_tuple()
+    st = state.as_tuple()
     for start, end, tau_u, tau_r in segments:
         st = plant.step(st, tau_u, tau_r, end - start)
     x, y, psi, u, v, r = st
-    return VesselState(x, y, _remainder(psi, _TWO_PI), u, v, r)
+    return VesselState(x, y, math.remainder(psi, 2 * math.pi), u, v, r)
 
 
 def predict(

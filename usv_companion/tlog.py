@@ -89,21 +89,14 @@ class TlogWriter:
         time NTP or GPS sets after the daemon started): the log then carries the true date on,
         as the GCS's log and the autopilot's do."""
         offset_us = time.time_ns() // 1000 - round(clock.now() * 1e6)
-        time_ns, now, pending, pack = time.time_ns, clock.now, self._pending, _STAMP.pack
+        record = self.record
 
         def rec(frame: bytes, t: float) -> None:
             nonlocal offset_us
-            now_us = time_ns() // 1000 - round(now() * 1e6)
+            now_us = time.time_ns() // 1000 - round(clock.now() * 1e6)
             if abs(now_us - offset_us) > STEP_US:
                 offset_us = now_us
-            # record(frame, round(t * 1e6) + offset_us), written out (every frame, both ways)
-            if self._closed:
-                return
-            if len(pending) >= self.max_pending:
-                self.dropped += 1
-                return
-            pending.append(pack((round(t * 1e6) + offset_us) & 0xFFFFFFFFFFFFFFFF) + bytes(frame))
-            self.frames += 1
+            record(frame, round(t * 1e6) + offset_us)
 
         return rec
 

@@ -247,7 +247,6 @@ class Daemon:
     def bind_mission(self, mission: Mission) -> None:
         """Follow ``mission``: its origin for the local frame, its path, guidance and gains."""
         self.mission = mission
-        self._speed_at = mission.speeds.at  # (the property makes a SpeedProfile each time)
         if mission.origin is not None and self.telemetry.frame is None:
             self.telemetry.set_origin(mission.origin[0], mission.origin[1], "mission")
         self.controller = Controller(
@@ -915,7 +914,7 @@ class Daemon:
         looping = mission.end == "loop" and not path.closed
         if looping and ctl.s is not None and ctl.s >= path.length:
             ctl.s -= path.length
-        u_d = self._speed_at(step.s)  # mission.speeds.at
+        u_d = mission.speeds.at(step.s)
         r_d = 0.0
         if not enc.spec.knows_tau:
             r_max = self.cfg.guided_max_yaw_rate
@@ -1049,10 +1048,7 @@ async def run_daemon(
 
 def _first_non_finite(law: LawOutput) -> str | None:
     """The name of the first non-finite command or rate the tick would use, or None."""
-    isfinite = math.isfinite
-    if isfinite(law.tau_u) and isfinite(law.tau_r) and isfinite(law.s_dot):
-        return None  # (every tick: the names below only for a bad one)
     for name in ("tau_u", "tau_r", "s_dot"):
-        if not isfinite(getattr(law, name)):
+        if not math.isfinite(getattr(law, name)):
             return name
     return None

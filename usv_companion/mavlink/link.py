@@ -454,30 +454,24 @@ class Link:
 
     def _on_udp(self, data: bytes, addr: Any) -> None:
         t = self.clock.now()
-        stats = self.stats
-        stats["rx datagrams"] += 1
-        stats["rx bytes"] += len(data)
-        parsers = self._udp_parsers
-        parser = parsers.get(addr)
+        self.stats["rx datagrams"] += 1
+        self.stats["rx bytes"] += len(data)
+        parser = self._udp_parsers.get(addr)
         if parser is None:
             parser = self._make_parser()
-            parsers[addr] = parser
-            while len(parsers) > MAX_UDP_PEERS:
-                parsers.popitem(last=False)
+            self._udp_parsers[addr] = parser
+            while len(self._udp_parsers) > MAX_UDP_PEERS:
+                self._udp_parsers.popitem(last=False)
         else:
-            parsers.move_to_end(addr)
+            self._udp_parsers.move_to_end(addr)
         rec = self.recorder
-        on_message = self.on_message
         for msg in self._parse(parser, data):
             mtype = msg.get_type()
-            # _learn_peer changes nothing for the address replies already go to
-            if addr != self.destination and mtype != "BAD_DATA" and not mtype.startswith("UNKNOWN"):
+            if mtype != "BAD_DATA" and not mtype.startswith("UNKNOWN"):
                 self._learn_peer(msg, addr)
-            if rec is not None and mtype != "BAD_DATA":  # _record_rx, written out
-                buf = msg.get_msgbuf()
-                if buf:
-                    rec(bytes(buf), t)
-            on_message(msg, t)
+            if rec is not None:
+                self._record_rx(rec, msg, t)
+            self.on_message(msg, t)
         # A UDP datagram carries whole frames; a partial frame left over is garbage.
         if parser.buf_len() > 0:
             self.stats["truncated frame"] += 1
@@ -533,26 +527,15 @@ class Link:
             rec(bytes(buf), t)
 
     def _parse(self, parser: Any, data: bytes) -> list[MAVMessage]:
-        """pymavlink's ``parse_buffer``: ``parse_char`` until it gives no message, except that
-        the call that could only give none (nothing left in the parser's buffer: robust
-        parsing then changes nothing) is not made; a datagram usually holds one frame."""
         try:
-            m = parser.parse_char(data)
-            if m is None:
-                return []
-            msgs = [m]
-            while parser.buf_len() > 0:
-                m = parser.parse_char(b"")
-                if m is None:
-                    break
-                msgs.append(m)
+            msgs = parser.parse_buffer(data)
         except Exception as exc:  # pymavlink raised despite robust parsing: count, never crash
             self.stats["parser error"] += 1
             log.debug("parser error: %r", exc)
             parser.buf = bytearray()
             parser.buf_index = 0
             return []
-        return msgs
+        return msgs or []
 
     def _on_serial_readable(self) -> None:
         fd = self._serial_fd
@@ -584,15 +567,14 @@ class Link:
     def _write_frames(self, buf: bytes, frames: list[bytes] | None) -> None:
         """Write ``buf``: one frame, or the ``frames`` of a send_all joined (each recorded)."""
         self.last_send_ok = False
-        udp = self._udp
-        if udp is not None:
+        if self._udp is not None:
             dest = None
             if self.endpoint.kind == "udpin":
                 dest = self.destination
                 if dest is None:
                     self.stats["tx no peer"] += 1
                     return
-            self._udp_write(udp, buf, dest)
+            self._udp_write(self._udp, buf, dest)
         elif self._tcp is not None:
             if self._tcp.get_write_buffer_size() > TX_BUFFER_MAX:
                 self.stats["tx dropped"] += 1
@@ -606,16 +588,12 @@ class Link:
             self.stats["tx not open"] += 1
             return
         self.last_send_ok = True
-        self.last_send_time = now = self.clock.now()
+        self.last_send_time = self.clock.now()
         self.stats["tx bytes"] += len(buf)
-        rec = self.recorder
-        if rec is not None:
-            at = now if self._send_at is None else self._send_at
-            if frames is None:
-                rec(bytes(buf), at)
-            else:
-                for frame in frames or (buf,):
-                    rec(bytes(frame), at)
+        if self.recorder is not None:
+            at = self.last_send_time if self._send_at is None else self._send_at
+            for frame in frames or (buf,):
+                self.recorder(bytes(frame), at)
 
     def _udp_write(self, transport: asyncio.DatagramTransport, buf: bytes, dest: Any) -> None:
         """One datagram: straight to the socket when the transport has nothing queued (what

@@ -39,7 +39,6 @@ from .link import MAVMessage, mavlink2
 
 UINT16_MAX = 65535
 INT16_MAX = 32767
-TAU_CACHE_MAX = 4096  # (steering, throttle) PWM pairs whose applied thrust an encoder keeps
 OUTPUT_MODES: tuple[str, ...] = ("manual-rc", "manual-control", "guided-rate")
 
 # Velocity + yaw rate only (Rover: set_desired_turn_rate_and_speed).
@@ -92,8 +91,7 @@ ROVER_MODE_NAMES: dict[int, str] = {
 
 
 def mode_name(custom_mode: int) -> str:
-    name = ROVER_MODE_NAMES.get(custom_mode)  # (the daemon asks at every tick: no f-string then)
-    return name if name is not None else f"mode {custom_mode}"
+    return ROVER_MODE_NAMES.get(custom_mode, f"mode {custom_mode}")
 
 
 class Setpoint(NamedTuple):
@@ -172,10 +170,6 @@ class SetpointEncoder:
         # RC1_DZ, RC3_DZ of the vehicle (us), read at start-up: non-zero commands are moved out
         # of them (allocation, A2'); (0, 0) until known
         self.dead_zones: tuple[int, int] = (0, 0)
-        # the thrust Rover makes of a PWM pair, by (steering, throttle, dead zones, steer type):
-        # a pure function of those integers except on a rudder hull (it takes u too), and in
-        # steady following the same few pairs come back tick after tick
-        self._tau_cache: dict[tuple[int, int, tuple[int, int], int], allocation.Tau] = {}
 
     def command(
         self,
@@ -195,9 +189,10 @@ class SetpointEncoder:
             pwm = allocation.tau_to_rc(
                 self.vessel, tau_u, tau_r, self.pilot_steer_type, u, self.dead_zones
             )
-            steering_pwm, throttle_pwm = pwm
-            applied = self._manual_tau(steering_pwm, throttle_pwm, u)
-            msg = rc_override(self.target_system, self.target_component, steering_pwm, throttle_pwm)
+            applied = self._rover_manual_tau(pwm.steering_pwm, pwm.throttle_pwm, u)
+            msg = rc_override(
+                self.target_system, self.target_component, pwm.steering_pwm, pwm.throttle_pwm
+            )
             return Setpoint(msg, applied.tau_u, applied.tau_r)
         if name == "manual-control":
             pwm = allocation.tau_to_rc(
@@ -209,7 +204,7 @@ class SetpointEncoder:
             thr = allocation.normalised_to_manual_control(
                 allocation.pwm_to_normalised(pwm.throttle_pwm)
             )
-            applied = self._manual_tau(
+            applied = self._rover_manual_tau(
                 allocation.manual_control_to_pwm(steer), allocation.manual_control_to_pwm(thr), u
             )
             return Setpoint(manual_control(self.target_system, steer, thr), *applied_pair(applied))
@@ -218,20 +213,6 @@ class SetpointEncoder:
             None,
             None,
         )
-
-    def _manual_tau(self, steering_pwm: int, throttle_pwm: int, u: float) -> allocation.Tau:
-        """:meth:`_rover_manual_tau`, kept per PWM pair (see ``_tau_cache``) unless the hull
-        steers with a rudder, whose moment depends on the surge speed ``u``."""
-        if self.vessel.propulsion == "rudder":
-            return self._rover_manual_tau(steering_pwm, throttle_pwm, u)
-        key = (steering_pwm, throttle_pwm, self.dead_zones, self.pilot_steer_type)
-        cache = self._tau_cache
-        tau = cache.get(key)
-        if tau is None:
-            if len(cache) >= TAU_CACHE_MAX:
-                cache.clear()
-            tau = cache[key] = self._rover_manual_tau(steering_pwm, throttle_pwm, u)
-        return tau
 
     def _rover_manual_tau(
         self, steering_pwm: int, throttle_pwm: int, u: float = 0.0

@@ -247,14 +247,10 @@ class _TimeBase:
     def accept(self, mtype: str, boot_ms: int, t_rx: float, off: float) -> None:
         # the largest offset of the last CONFIRM_FRAMES: one fast (or future-stamped) sample
         # alone cannot lower the estimate, CONFIRM_FRAMES in a row can (a faster delivery)
-        recent = self.recent
-        recent.append(off)
-        self.clock.observe_offset(max(recent), t_rx)
-        last_ms = self.last_ms
-        last = last_ms.get(mtype, boot_ms)
-        last_ms[mtype] = last if last > boot_ms else boot_ms  # max(boot_ms, last)
-        if t_rx > self.last_rx:  # max(last_rx, t_rx)
-            self.last_rx = t_rx
+        self.recent.append(off)
+        self.clock.observe_offset(max(self.recent), t_rx)
+        self.last_ms[mtype] = max(boot_ms, self.last_ms.get(mtype, boot_ms))
+        self.last_rx = max(self.last_rx, t_rx)
         self.accepted += 1
 
     def place(self, boot_ms: int, t_rx: float) -> float:
@@ -351,30 +347,6 @@ class VehicleClock:
             base.accept(c.mtype, c.boot_ms, c.t_rx, c.off)
         return base
 
-    def accept_fast(self, mtype: str, boot_ms: int, t_rx: float) -> float | None:
-        """The common case of :meth:`place` alone: a sample on the current base, in order.
-
-        Returns its instant, having accepted it exactly as :meth:`place` would; None, with
-        nothing changed, for every other case (no base yet, off the base, out of order, a
-        late sample that may continue an earlier base), which :meth:`place` then judges. No
-        record is made on this path (it runs for every telemetry message).
-        """
-        base = self._base
-        if base is None:
-            return None
-        off = t_rx - boot_ms / 1000.0
-        d = off - base.clock._mins[0][1]  # off - base.offset
-        if not -FUTURE_STAMP_S <= d <= self.late_s or (d > REBASE_SPREAD_S and self._history):
-            return None
-        last = base.last_ms.get(mtype)
-        if last is not None and boot_ms < last:
-            return None  # out of order: place() counts it
-        if self._row:
-            self._row.clear()
-        base.accept(mtype, boot_ms, t_rx, off)
-        local = boot_ms / 1000.0 + base.clock._mins[0][1]  # base.place(boot_ms, t_rx)
-        return local if local < t_rx else t_rx  # min(t_rx, local), NaN as min gives it
-
     def place(self, mtype: str, boot_ms: int, t_rx: float) -> Placement:
         """Judge one sample of type ``mtype`` stamped ``boot_ms``, received at ``t_rx``."""
         off = t_rx - boot_ms / 1000.0
@@ -440,42 +412,8 @@ class VehicleClock:
 # --------------------------------------------------------------------------- messages
 
 
-def _fused(
-    att: _Attitude, pos: _Position, vel: _Velocity | None, t_received: float
-) -> VehicleState:
-    """The fused state of :meth:`Telemetry._fuse`'s inputs (which checked their ages)."""
-    vn, ve = pos.vn, pos.ve
-    if vel is not None and abs(vel.t - pos.t) <= VELOCITY_MATCH_S:
-        vn, ve = vel.vn, vel.ve
-    t_att, t_pos = att.t, pos.t
-    t_ref = max(t_att, t_pos)
-    r = att.r
-    psi = _remainder(att.psi + r * (t_ref - t_att), _TWO_PI)
-    x = pos.x + vn * (t_ref - t_pos)
-    y = pos.y + ve * (t_ref - t_pos)
-    c, s = _cos(psi), _sin(psi)
-    # positional, in the records' field order (state, t, time_boot_ms, t_received): a keyword
-    # call costs about twice as much
-    return VehicleState(
-        VesselState(x, y, psi, c * vn + s * ve, -s * vn + c * ve, r),
-        t_ref,
-        max(att.boot_ms, pos.boot_ms),
-        t_received,
-    )
-
-
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
-
-
-# the per-message paths call these as module globals (one lookup, not two)
-_isfinite = math.isfinite
-_hypot = math.hypot
-_remainder = math.remainder
-_cos = math.cos
-_sin = math.sin
-_TWO_PI = 2 * math.pi
-_YAW_MAX = 2 * math.pi + 1e-3  # |yaw| beyond this is absurd (rad)
 
 
 class _Attitude(NamedTuple):
@@ -558,32 +496,11 @@ class Telemetry:
         self.reboots = 0
         self.clock_events: Counter[str] = Counter()
         self.status: VehicleStatus | None = None
-        self._state: VehicleState | None = None
-        # the inputs of the last fusion not made into a VehicleState yet (see ``state``)
-        self._fusion: tuple[_Attitude, _Position, _Velocity | None, float] | None = None
+        self.state: VehicleState | None = None
         self.clock = VehicleClock(late_s=max(LATE_STAMP_S, timeout))
         self._att: _Attitude | None = None
         self._pos: _Position | None = None
         self._vel: _Velocity | None = None
-
-    @property
-    def state(self) -> VehicleState | None:
-        """The last fused state (None: none yet, or forgotten).
-
-        Made when it is read, from the inputs of the last message that fused (a burst of
-        three messages fuses three times, the tick reads once); the inputs are immutable
-        records taken at that message, so the state is the one an eager fusion would have made.
-        """
-        fusion = self._fusion
-        if fusion is not None:
-            self._fusion = None
-            self._state = _fused(*fusion)
-        return self._state
-
-    @state.setter
-    def state(self, value: VehicleState | None) -> None:
-        self._fusion = None
-        self._state = value
 
     # ------------------------------------------------------------------ identity
 
@@ -647,15 +564,6 @@ class Telemetry:
         item 9). Returns e.g. "ATTITUDE 0.62 s old", or "no GLOBAL_POSITION_INT" for an input
         never received (or forgotten at a reboot).
         """
-        att, pos, vel = self._att, self._pos, self._vel
-        if att is not None and pos is not None:  # every input known: the ages, written out
-            t_vel = pos.t if vel is None or not vel.t > pos.t else vel.t  # max(pos.t, vel.t)
-            if (
-                now - att.t + lead <= timeout
-                and now - pos.t + lead <= timeout
-                and now - t_vel + lead <= timeout
-            ):
-                return None
         for name, age in self.input_ages(now).items():
             if age is None:
                 return f"no {name}"
@@ -677,21 +585,22 @@ class Telemetry:
     def update(self, msg: MAVMessage, t_received: float) -> str | None:
         """Take one accepted message. Returns "status", "state", "home" or "reboot"."""
         mtype = msg.get_type()
-        if mtype in TELEMETRY_TYPES:  # the three streams first: they are nearly every message
-            if msg.get_srcComponent() != self.target_component:
+        if msg.get_srcComponent() != self.target_component and (
+            mtype in TELEMETRY_TYPES or mtype == "HEARTBEAT"
+        ):
+            if mtype != "HEARTBEAT":  # other components' heartbeats (a camera) are normal
                 self.reject("foreign component")
-                return None
-            if mtype == "ATTITUDE":
-                return self._attitude(msg, int(msg.time_boot_ms), t_received)
-            if mtype == "GLOBAL_POSITION_INT":
-                return self._global_position(msg, int(msg.time_boot_ms), t_received)
-            return self._local_velocity(msg, int(msg.time_boot_ms), t_received)
+            return None
         if mtype == "HEARTBEAT":
-            if msg.get_srcComponent() != self.target_component:
-                return None  # other components' heartbeats (a camera) are normal
             return self._heartbeat(msg, t_received)
         if mtype == "HOME_POSITION":
             return self._home(msg)
+        if mtype == "ATTITUDE":
+            return self._attitude(msg, int(msg.time_boot_ms), t_received)
+        if mtype == "GLOBAL_POSITION_INT":
+            return self._global_position(msg, int(msg.time_boot_ms), t_received)
+        if mtype == "LOCAL_POSITION_NED":
+            return self._local_velocity(msg, int(msg.time_boot_ms), t_received)
         return None
 
     def _place(self, mtype: str, boot_ms: int, t_received: float) -> tuple[float | None, bool]:
@@ -714,16 +623,9 @@ class Telemetry:
         self.status = None  # mode and armed state unknown until the next HEARTBEAT
 
     def _stored(self, mtype: str, t_received: float, rebooted: bool) -> str | None:
-        """Count an input just stored, and fuse (:meth:`_fuse`): "state" when it fused."""
         self.received[mtype] += 1
-        # _fuse, written out here (it runs for every telemetry message)
-        att, pos = self._att, self._pos
-        if att is not None and pos is not None:
-            t_att, t_pos = att.t, pos.t
-            t_ref = max(t_att, t_pos)
-            if not (t_ref - t_att > self.timeout or t_ref - t_pos > self.timeout):
-                self._fusion = (att, pos, self._vel, t_received)  # made into the state when read
-                return "state"
+        if self._fuse(t_received):
+            return "state"
         return "reboot" if rebooted else None
 
     def _heartbeat(self, msg: MAVMessage, t: float) -> str:
@@ -761,19 +663,16 @@ class Telemetry:
 
     def _attitude(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
         yaw, r = float(msg.yaw), float(msg.yawspeed)
-        if not (_isfinite(yaw) and _isfinite(r) and _isfinite(msg.roll) and _isfinite(msg.pitch)):
+        if not _finite(yaw, r, float(msg.roll), float(msg.pitch)):
             self.reject("non-finite ATTITUDE")
             return None
-        if abs(yaw) > _YAW_MAX or abs(r) > self.limits.max_yaw_rate_rad_s:
+        if abs(yaw) > 2 * math.pi + 1e-3 or abs(r) > self.limits.max_yaw_rate_rad_s:
             self.reject("absurd ATTITUDE")
             return None
-        rebooted = False
-        t = self.clock.accept_fast("ATTITUDE", boot_ms, t_received)
+        t, rebooted = self._place("ATTITUDE", boot_ms, t_received)
         if t is None:
-            t, rebooted = self._place("ATTITUDE", boot_ms, t_received)
-            if t is None:
-                return "reboot" if rebooted else None
-        self._att = _Attitude(t, boot_ms, _remainder(yaw, _TWO_PI), r)
+            return "reboot" if rebooted else None
+        self._att = _Attitude(t, boot_ms, math.remainder(yaw, 2 * math.pi), r)
         return self._stored("ATTITUDE", t_received, rebooted)
 
     def _global_position(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
@@ -792,7 +691,7 @@ class Telemetry:
             self.reject("no origin yet")
             return None
         x, y = self.frame.to_local(lat, lon)
-        if not (_isfinite(x) and _isfinite(y)) or _hypot(x, y) > self.limits.max_range_m:
+        if not _finite(x, y) or math.hypot(x, y) > self.limits.max_range_m:
             # a real fix, only far from the origin (a vehicle elsewhere than the mission):
             # kept, with its great-circle distance, so the daemon can say so (issue 14, item 2)
             self.far_fix = FarFix(
@@ -801,12 +700,9 @@ class Telemetry:
             self.reject("absurd GLOBAL_POSITION_INT")
             return None
         self.far_fix = None
-        rebooted = False
-        t = self.clock.accept_fast("GLOBAL_POSITION_INT", boot_ms, t_received)
+        t, rebooted = self._place("GLOBAL_POSITION_INT", boot_ms, t_received)
         if t is None:
-            t, rebooted = self._place("GLOBAL_POSITION_INT", boot_ms, t_received)
-            if t is None:
-                return "reboot" if rebooted else None
+            return "reboot" if rebooted else None
         fix = _Position(t, boot_ms, float(x), float(y), vn, ve)
         if not self._in_gate(fix):
             self.reject("position jump GLOBAL_POSITION_INT")
@@ -824,39 +720,25 @@ class Telemetry:
         """
         if not self._gate:
             return True
-        limits = self.limits
-        gate0, max_speed = limits.position_gate_m, limits.max_speed_m_s
-        t, x, y = fix.t, fix.x, fix.y
         for ref in self._gate:
-            dt = t - ref.t
-            ahead = max(dt, 0.0)
-            px, py = ref.x + ref.vn * ahead, ref.y + ref.ve * ahead
-            # position_gate_m(limits, |v_0|, |dt|), written out (the same operations)
-            gate = gate0 + (max_speed + _hypot(ref.vn, ref.ve)) * max(abs(dt), 0.0)
-            if _hypot(x - px, y - py) <= gate:
+            dt = fix.t - ref.t
+            px, py = ref.x + ref.vn * max(dt, 0.0), ref.y + ref.ve * max(dt, 0.0)
+            gate = position_gate_m(self.limits, math.hypot(ref.vn, ref.ve), abs(dt))
+            if math.hypot(fix.x - px, fix.y - py) <= gate:
                 return True
         return False
 
     def _local_velocity(self, msg: MAVMessage, boot_ms: int, t_received: float) -> str | None:
         vn, ve = float(msg.vx), float(msg.vy)
-        if not (
-            _isfinite(vn)
-            and _isfinite(ve)
-            and _isfinite(msg.x)
-            and _isfinite(msg.y)
-            and _isfinite(msg.vz)
-        ):
+        if not _finite(vn, ve, float(msg.x), float(msg.y), float(msg.vz)):
             self.reject("non-finite LOCAL_POSITION_NED")
             return None
-        if _hypot(vn, ve) > self.limits.max_speed_m_s:
+        if math.hypot(vn, ve) > self.limits.max_speed_m_s:
             self.reject("absurd LOCAL_POSITION_NED")
             return None
-        rebooted = False
-        t = self.clock.accept_fast("LOCAL_POSITION_NED", boot_ms, t_received)
+        t, rebooted = self._place("LOCAL_POSITION_NED", boot_ms, t_received)
         if t is None:
-            t, rebooted = self._place("LOCAL_POSITION_NED", boot_ms, t_received)
-            if t is None:
-                return "reboot" if rebooted else None
+            return "reboot" if rebooted else None
         self._vel = _Velocity(t, boot_ms, vn, ve)
         return self._stored("LOCAL_POSITION_NED", t_received, rebooted)
 
@@ -865,11 +747,22 @@ class Telemetry:
         att, pos, vel = self._att, self._pos, self._vel
         if att is None or pos is None:
             return False
-        t_att, t_pos = att.t, pos.t
-        t_ref = max(t_att, t_pos)
-        if t_ref - t_att > self.timeout or t_ref - t_pos > self.timeout:
+        vn, ve = pos.vn, pos.ve
+        if vel is not None and abs(vel.t - pos.t) <= VELOCITY_MATCH_S:
+            vn, ve = vel.vn, vel.ve
+        t_ref = max(att.t, pos.t)
+        if t_ref - att.t > self.timeout or t_ref - pos.t > self.timeout:
             return False  # one stream is lost: never dead-reckon it (issue 11, item 1)
-        self._fusion = (att, pos, vel, t_received)  # made into the state when read
+        psi = math.remainder(att.psi + att.r * (t_ref - att.t), 2 * math.pi)
+        x = pos.x + vn * (t_ref - pos.t)
+        y = pos.y + ve * (t_ref - pos.t)
+        c, s = math.cos(psi), math.sin(psi)
+        self.state = VehicleState(
+            state=VesselState(x, y, psi, c * vn + s * ve, -s * vn + c * ve, att.r),
+            t=t_ref,
+            time_boot_ms=max(att.boot_ms, pos.boot_ms),
+            t_received=t_received,
+        )
         return True
 
     def summary(self) -> dict[str, Any]:
