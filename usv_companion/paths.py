@@ -296,6 +296,35 @@ class SmoothCorner(Path):
 CurveFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 
 
+def _hermite(s: Any, s0: Any, s1: Any, t0: Any, t1: Any, m0: Any, m1: Any) -> Any:
+    """Cubic Hermite t(s) on [s0, s1] from the end values t0, t1 and slopes m0, m1 (dt/ds), on
+    floats or arrays alike (the same operations in the same order)."""
+    h = s1 - s0
+    x = (s - s0) / h
+    x2 = x * x
+    x3 = x2 * x
+    return (
+        (2 * x3 - 3 * x2 + 1) * t0
+        + (x3 - 2 * x2 + x) * h * m0
+        + (-2 * x3 + 3 * x2) * t1
+        + (x3 - x2) * h * m1
+    )
+
+
+def _curvature(
+    dx: Any, ddx: Any, dddx: Any, dy: Any, ddy: Any, dddy: Any, sqrt: Callable[[Any], Any]
+) -> tuple[Any, Any]:
+    """(K, dK/ds) of a plane curve from the derivatives of x(t), y(t): K = (x' y'' - y' x'') /
+    |r'|^3 and its derivative along the arc, on floats (``math.sqrt``) or arrays
+    (``np.sqrt``) alike."""
+    sp2 = dx * dx + dy * dy
+    sp = sqrt(sp2)
+    cross = dx * ddy - dy * ddx
+    K = cross / (sp2 * sp)
+    dK = ((dx * dddy - dy * dddx) * sp2 - 3.0 * cross * (dx * ddx + dy * ddy)) / (sp2 * sp2 * sp2)
+    return K, dK
+
+
 class Parametric(Path):
     """A curve (x(t), y(t)), t in [t0, t1], re-parametrised by arc length.
 
@@ -353,16 +382,8 @@ class Parametric(Path):
         """The curve parameter at arc length s: cubic Hermite on the (s, t, dt/ds) table."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
         k = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2)
-        h = self._s[k + 1] - self._s[k]
-        x = (s - self._s[k]) / h
-        x2 = x * x
-        x3 = x2 * x
-        t = (
-            (2 * x3 - 3 * x2 + 1) * self._t[k]
-            + (x3 - 2 * x2 + x) * h * self._dt_ds[k]
-            + (-2 * x3 + 3 * x2) * self._t[k + 1]
-            + (x3 - x2) * h * self._dt_ds[k + 1]
-        )
+        t = _hermite(s, self._s[k], self._s[k + 1], self._t[k], self._t[k + 1],
+                     self._dt_ds[k], self._dt_ds[k + 1])  # fmt: skip
         return np.clip(t, self.t0, self.t1)
 
     def _t_of_s_float(self, s: float) -> float:
@@ -372,16 +393,7 @@ class Parametric(Path):
         s = min(max(s, 0.0), self.length)
         s_tab, t_tab, slope = self._s_list, self._t_list, self._dt_ds_list
         k = min(max(bisect.bisect_right(s_tab, s) - 1, 0), len(s_tab) - 2)
-        h = s_tab[k + 1] - s_tab[k]
-        x = (s - s_tab[k]) / h
-        x2 = x * x
-        x3 = x2 * x
-        t = (
-            (2 * x3 - 3 * x2 + 1) * t_tab[k]
-            + (x3 - 2 * x2 + x) * h * slope[k]
-            + (-2 * x3 + 3 * x2) * t_tab[k + 1]
-            + (x3 - x2) * h * slope[k + 1]
-        )
+        t = _hermite(s, s_tab[k], s_tab[k + 1], t_tab[k], t_tab[k + 1], slope[k], slope[k + 1])
         return min(max(t, self.t0), self.t1)
 
     def arc_length_to(self, t: ArrayLike) -> np.ndarray:
@@ -397,13 +409,7 @@ class Parametric(Path):
         t = np.atleast_1d(self.t_of_s(s))
         x, dx, ddx, dddx = self.fx(t)
         y, dy, ddy, dddy = self.fy(t)
-        sp2 = dx * dx + dy * dy
-        sp = np.sqrt(sp2)
-        cross = dx * ddy - dy * ddx
-        K = cross / (sp2 * sp)
-        dK = ((dx * dddy - dy * dddx) * sp2 - 3.0 * cross * (dx * ddx + dy * ddy)) / (
-            sp2 * sp2 * sp2
-        )
+        K, dK = _curvature(dx, ddx, dddx, dy, ddy, dddy, np.sqrt)
         phi = np.arctan2(dy, dx)
         if scalar:
             return PathSample(float(x[0]), float(y[0]), float(phi[0]), float(K[0]), float(dK[0]))
@@ -422,13 +428,7 @@ class Parametric(Path):
             x, y = float(xa[0]), float(ya[0])
         except (TypeError, IndexError):  # an fx or fy that gives a float for a constant
             return self._eval(np.asarray(s))
-        sp2 = dx * dx + dy * dy
-        sp = math.sqrt(sp2)
-        cross = dx * ddy - dy * ddx
-        K = cross / (sp2 * sp)
-        dK = ((dx * dddy - dy * dddx) * sp2 - 3.0 * cross * (dx * ddx + dy * ddy)) / (
-            sp2 * sp2 * sp2
-        )
+        K, dK = _curvature(dx, ddx, dddx, dy, ddy, dddy, math.sqrt)
         phi = float(np.arctan2(dya, dxa)[0])
         return new_record(PathSample, (x, y, phi, K, dK))
 
