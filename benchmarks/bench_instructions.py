@@ -101,14 +101,15 @@ def work(rounds: int, part: str) -> None:
         raise SystemExit("rx: the telemetry never made a state (the harness is wrong)")
 
 
-def count(tree: Path, rounds: int, part: str) -> int:
-    """Instructions of one child run under callgrind."""
+def callgrind_count(argv: list[str], tree: Path) -> int:
+    """Instructions (user space) of ``argv`` run under callgrind with the code of ``tree``
+    (``PYTHONPATH``, working directory) and ``PYTHONHASHSEED=0``; its output discarded.
+    Also used by bench_sitl_instructions.py."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "callgrind.out"
         env = dict(os.environ, PYTHONPATH=str(tree), PYTHONHASHSEED="0")
         subprocess.run(
-            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-             sys.executable, __file__, "--work", str(rounds), part],
+            ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *argv],
             env=env, cwd=str(tree), check=True,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip
@@ -116,6 +117,11 @@ def count(tree: Path, rounds: int, part: str) -> int:
         if m is None:
             raise SystemExit("no instruction count in the callgrind output")
         return int(m.group(1))
+
+
+def count(tree: Path, rounds: int, part: str) -> int:
+    """Instructions of one child run of :func:`work` under callgrind."""
+    return callgrind_count([sys.executable, __file__, "--work", str(rounds), part], tree)
 
 
 def main() -> None:

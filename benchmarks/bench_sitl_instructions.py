@@ -33,13 +33,13 @@ import hashlib
 import json
 import math
 import os
-import re
 import shutil
 import statistics
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
+
+from bench_instructions import callgrind_count  # beside this file
 
 ROOT = Path(__file__).resolve().parent.parent
 RATE_HZ = 50  # the SITL's loop rate and the daemon's set-point rate
@@ -123,26 +123,19 @@ def work(seconds: float, mode: str) -> None:
     print(json.dumps({"tree": tree, "cpu": cpu, "digest": digest.hexdigest(), "t": server.t}))
 
 
-def child(tree: Path, seconds: float, mode: str, prefix: list[str] | None = None) -> dict:
+def child(tree: Path, seconds: float, mode: str) -> dict:
     """One run of :func:`work` in a child process; its JSON line."""
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONHASHSEED="0")
     out = subprocess.run(
-        [*(prefix or []), sys.executable, __file__, "--work", str(seconds), mode],
+        [sys.executable, __file__, "--work", str(seconds), mode],
         env=env, cwd=str(tree), check=True, capture_output=True, text=True,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def instructions(tree: Path, seconds: float) -> int:
-    """Instructions of one child run under callgrind."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "callgrind.out"
-        child(tree, seconds, "count", ["valgrind", "--tool=callgrind",
-                                       f"--callgrind-out-file={out}"])  # fmt: skip
-        m = re.search(r"^(?:summary|totals):\s*(\d+)", out.read_text(), re.M)
-        if m is None:
-            raise SystemExit("no instruction count in the callgrind output")
-        return int(m.group(1))
+    """Instructions of one child run of :func:`work` under callgrind."""
+    return callgrind_count([sys.executable, __file__, "--work", str(seconds), "count"], tree)
 
 
 def main() -> None:
