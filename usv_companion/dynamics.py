@@ -73,16 +73,15 @@ def rk4_step(
 ) -> tuple[Any, ...]:
     """One classic fourth-order Runge-Kutta step of state_dot = f(t, state).
 
-    The stages x + (dt/2) k written out as list comprehensions (:func:`axpy`'s arithmetic, in
-    the same order, so the same bits) and dt/6 taken once: this runs at every step of the
-    continuous mode and of the batch's plant.
+    dt/2 and dt/6 taken once: this runs at every step of the continuous mode and of the
+    batch's plant.
     """
     hh = 0.5 * dt
     th = t + hh
     k1 = f(t, state)
-    k2 = f(th, tuple([xi + hh * yi for xi, yi in zip(state, k1, strict=True)]))
-    k3 = f(th, tuple([xi + hh * yi for xi, yi in zip(state, k2, strict=True)]))
-    k4 = f(t + dt, tuple([xi + dt * yi for xi, yi in zip(state, k3, strict=True)]))
+    k2 = f(th, axpy(hh, state, k1))
+    k3 = f(th, axpy(hh, state, k2))
+    k4 = f(t + dt, axpy(dt, state, k3))
     w = dt / 6.0
     return tuple(
         [
